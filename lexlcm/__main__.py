@@ -1,0 +1,5 @@
+import sys
+
+from lexlcm.cli import main
+
+sys.exit(main())

@@ -1,0 +1,194 @@
+"""The ``lexlcm`` command: one subcommand per process and tool.
+
+Each subcommand's implementation is imported only when it runs, so ``--help`` is
+fast and works without a display, a bus or a simulator. Any
+:class:`~lexlcm.errors.LexlcmError` becomes one line on stderr and exit status 2;
+``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+from collections.abc import Callable
+
+from lexlcm import __version__
+from lexlcm.errors import LexlcmError
+
+
+def _config_args(parser: argparse.ArgumentParser, *, positional: bool = True) -> None:
+    if positional:
+        parser.add_argument("config", nargs="?", default=None, metavar="CONFIG",
+                            help="YAML config file or shipped config name (default: the shipped "
+                                 "'default', the paper's experiment in the PyBullet world)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed of the run (overrides the config's 'seed')")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override one config value, e.g. --set learner.behavior.gamma=0.5 "
+                             "(repeatable; VALUE is parsed as YAML)")
+
+
+def _out_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--out", default=None, metavar="DIR", help=help_text)
+
+
+def _add_run(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    _out_arg(p, "results directory (default: results/<config>-seed<N>)")
+    p.add_argument("--seeds", default=None, metavar="A-B|A,B,..",
+                   help="run several seeds one after another and write the mean and spread of "
+                        "the curves into OUT")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--restart-dead", action="store_true",
+                   help="restart a child process that dies instead of stopping the run")
+    p.add_argument("--record", action="store_true", help="record the run as an LCM log in OUT")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_world(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+
+
+def _add_learner(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    _out_arg(p, "directory for checkpoints and the learner's event log")
+    p.add_argument("--resume", default=None, metavar="DIR",
+                   help="load the last checkpoint in DIR and continue")
+
+
+def _add_caregiver(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    _out_arg(p, "results directory (event log, summary.json, plots)")
+    p.add_argument("--interactive", action="store_true",
+                   help="a human plays the caregiver: asks on the terminal for the object in view "
+                        "and the word (for the real robot)")
+
+
+def _add_driver(p: argparse.ArgumentParser) -> None:
+    _config_args(p)
+    p.add_argument("--camera", default=None,
+                   help="camera source: 'firefly2' (libdc1394), 'images:GLOB' (an image sequence) "
+                        "or 'v4l2:N'; overrides driver.camera")
+    p.add_argument("--kicker", default=None,
+                   help="kicker serial port (e.g. /dev/ttyUSB0, or 'emulator'); overrides "
+                        "driver.kicker_port")
+
+
+def _add_spy(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL or udpm ttl=0)")
+    p.add_argument("--log", default=None, metavar="FILE", help="read an LCM log file instead of the bus")
+    p.add_argument("--json", action="store_true", help="print JSON lines instead of a table")
+    p.add_argument("--echo", default=None, metavar="CHANNEL", help="print decoded messages of CHANNEL")
+    p.add_argument("-n", type=int, default=None, help="stop after N messages (with --echo)")
+    p.add_argument("--field", action="append", default=[], help="only these fields (with --echo)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--period", type=float, default=1.0, help="seconds between table refreshes")
+
+
+def _add_record(p: argparse.ArgumentParser) -> None:
+    p.add_argument("output", metavar="FILE", help="LCM log file to write")
+    p.add_argument("--url", default=None, help="LCM URL")
+    p.add_argument("--channels", default=".*", help="regular expression of channels to record")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
+
+def _add_replay(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="FILE", help="LCM log file to play")
+    p.add_argument("--url", default=None, help="LCM URL to publish on")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed; 0 = as fast as possible")
+    p.add_argument("--channels", default=".*", help="regular expression of channels to play")
+
+
+def _add_plot(p: argparse.ArgumentParser) -> None:
+    p.add_argument("results", metavar="DIR", help="results directory written by 'lexlcm run'")
+
+
+def _add_bench(p: argparse.ArgumentParser) -> None:
+    p.add_argument("what", choices=["core", "world", "lcm", "spy", "run"],
+                   help="core: features and categoriser speed; world: physics and rendering; "
+                        "lcm: transport round trips; spy: messages/s accounted; run: a full run")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="arguments for the benchmark")
+
+
+def _add_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("action", choices=["show", "check", "list"],
+                   help="show: print the resolved config as YAML; check: validate only; "
+                        "list: the shipped configs and the registered plugins")
+    _config_args(p)
+
+
+def _add_testimages(p: argparse.ArgumentParser) -> None:
+    p.add_argument("output", metavar="FILE", help=".npz file to write")
+    _config_args(p)
+    p.add_argument("--objects", nargs="+", default=None,
+                   help="object names (default: the experiment's new objects)")
+    p.add_argument("--per-object", type=int, default=None, help="views per object")
+
+
+#: name -> (module:function, one-line help, argument builder)
+COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] = {
+    "run": ("lexlcm.run:main", "run the paper's experiment: world, learner and caregiver as "
+            "separate processes over LCM, with results and plots", _add_run),
+    "world": ("bullet_world.node:main", "the PyBullet world node (headless, lockstep)", _add_world),
+    "learner": ("lexlcm.learner_node:main", "the learner node (perception, behaviour learning, "
+                "categorisation, association)", _add_learner),
+    "caregiver": ("lexlcm.caregiver:main", "the caregiver / experiment conductor (scripted, or "
+                  "a human on the terminal)", _add_caregiver),
+    "driver": ("hardware_driver.node:main", "the real robot's driver: FireFly2 camera and kicker "
+               "on the same channels as the world", _add_driver),
+    "spy": ("lexlcm.tools.spy:main", "list channels with type, rate, bandwidth, gaps, errors; "
+            "or echo one", _add_spy),
+    "record": ("lexlcm.tools.logtools:record_main", "record channels to a standard LCM log",
+               _add_record),
+    "replay": ("lexlcm.tools.logtools:replay_main", "play an LCM log back onto the bus",
+               _add_replay),
+    "plot": ("lexlcm.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
+    "bench": ("lexlcm.bench:main", "run a benchmark from tools/ and print its figures", _add_bench),
+    "config": ("lexlcm.config_cli:main", "show, check or list configs and plugins", _add_config),
+    "testimages": ("bullet_world.testimages:main", "render the labelled test images of "
+                   "section 3.5 to an .npz file", _add_testimages),
+}
+
+
+def make_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lexlcm",
+        description="Lexicon acquisition through object-oriented behaviour learning "
+                    "(Takamuku, Takahashi, Asada 2006) on LCM. Run 'lexlcm run' for the "
+                    "paper's experiment in the PyBullet world, headless.")
+    parser.add_argument("--version", action="version", version=f"lexlcm {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, (_, help_text, add) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add(p)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    target = COMMANDS[args.command][0]
+    module_name, _, func_name = target.partition(":")
+    try:
+        func = getattr(importlib.import_module(module_name), func_name)
+        return int(func(args) or 0)
+    except LexlcmError as e:
+        if args.debug or os.environ.get("LEXLCM_DEBUG"):
+            raise
+        print(f"lexlcm {args.command}: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print(f"lexlcm {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,40 @@
+# lexlcm default: the paper's experiment (Takamuku, Takahashi, Asada 2006, section 3)
+# in the PyBullet world. Every key not given here takes the default of its owner;
+# `lexlcm config show` prints the whole resolved config.
+seed: 0
+
+lcm:
+  url: null          # null: $LCM_DEFAULT_URL, else udpm://239.255.76.67:7667?ttl=0&recv_buf_size=2097152
+  prefix: ""
+
+learner:
+  perception: {type: green_carpet}
+  features: {type: uv_histogram, bins: 16}
+  # Table 1: gamma 0.3, DQ_threshold 1.0
+  behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0}
+  # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks)
+  behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5}
+  label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5}
+  # Table 1: delta_inc 0.1, delta_dec 0.1
+  association: {type: hebbian, delta_inc: 0.1, delta_dec: 0.1}
+  # Table 1: W_limit 0.0
+  label_policy: {type: behavior_first, w_limit: 0.0}
+
+world: {}
+
+experiment:
+  training_objects: [ball, box, cylinder, car]
+  new_objects: [new_ball, new_box, new_cylinder, new_car]
+  phase1_trials: 60
+  phase1_blocks: [5, 3, 2, 1]
+  phase2_repetitions: 5
+  phase3_trials: 20
+  test_images_per_object: 100
+
+caregiver:
+  mode: auto
+
+run:
+  world: bullet
+  restart_dead: false
+  record_log: false

@@ -1,0 +1,176 @@
+"""The schema of a lexlcm config: which sections exist and who checks each.
+
+Top-level sections:
+
+``seed``        the run's seed (every random stream is derived from it).
+``lcm``         transport: URL, channel prefix, heartbeats, lockstep timeouts.
+``learner``     the learning plugins (perception, features, behavior, the two
+                categorisers, association, label policy) and learner options.
+``world``       the PyBullet world (checked against ``bullet_world.config.WORLD_PARAMS``).
+``driver``      the hardware driver (checked against ``hardware_driver.config.DRIVER_PARAMS``).
+``experiment``  the caregiver's schedule of the paper's three phases.
+``run``         what ``lexlcm run`` supervises and writes.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from typing import Any
+
+from lexlcm import plugins
+from lexlcm.errors import ConfigError
+from lexlcm.plugins import Param, validate_params
+
+LCM_PARAMS: dict[str, Param] = {
+    "url": Param(str, None, "LCM provider URL; null: $LCM_DEFAULT_URL, else udpm on the host (ttl=0)",
+                 nullable=True),
+    "prefix": Param(str, "", "prefix of every channel name, e.g. 'robot1/'"),
+    "heartbeat_period_s": Param(float, 0.5, "seconds between heartbeats", low=0.01),
+    "peer_timeout_s": Param(float, 5.0, "a peer unheard for this long is considered dead", low=0.1),
+    "request_timeout_s": Param(float, 2.0, "seconds to wait for a lockstep reply before retrying",
+                               low=0.01),
+    "request_retries": Param(int, 5, "retries of a lockstep request (same seq) before giving up",
+                             low=0),
+}
+
+#: learner section key -> plugin kind
+LEARNER_PLUGINS: dict[str, str] = {
+    "perception": "perception",
+    "features": "features",
+    "behavior": "behavior",
+    "behavior_categorizer": "categorizer",
+    "label_categorizer": "categorizer",
+    "association": "association",
+    "label_policy": "label_policy",
+}
+
+LEARNER_PARAMS: dict[str, Param] = {
+    "checkpoint": Param(bool, True, "write a checkpoint after every trial (lexlcm run --resume)"),
+    "max_steps_per_trial": Param(int, 20, "the learner ends its side of a trial after this many steps",
+                                 low=1),
+}
+
+EXPERIMENT_PARAMS: dict[str, Param] = {
+    "training_objects": Param(list, ["ball", "box", "cylinder", "car"],
+                              "objects of phase 1 and 2 (names in the object set)", item=str),
+    "new_objects": Param(list, ["new_ball", "new_box", "new_cylinder", "new_car"],
+                         "objects of phase 3, presented without labels", item=str),
+    "phase1_trials": Param(int, 60, "behaviour-learning trials in phase 1 (section 3.3)", low=0),
+    "phase1_blocks": Param(list, [5, 3, 2, 1],
+                           "block length per round over the training objects; the last repeats "
+                           "(5 of each in the first 20 trials, 3 of each in the next 12, ...)",
+                           item=int),
+    "phase1_shuffle_rounds": Param(bool, False, "shuffle the object order in each round"),
+    "phase2_repetitions": Param(int, 5, "times each training object's label is given (section 3.4)",
+                                low=0),
+    "phase3_trials": Param(int, 20, "interaction trials with the new objects (section 3.5)", low=0),
+    "phase3_order": Param(str, "round_robin", "order of new objects in phase 3",
+                          choices=("round_robin", "shuffled")),
+    "test_images_per_object": Param(int, 100, "test images per new object (paper: 100)", low=1),
+    "test_images_seed": Param(int, 1000, "seed of the test-image viewpoints", low=0),
+    "test_images_file": Param(str, None, "use this .npz of test images instead of rendering",
+                              nullable=True),
+    "evaluate_every": Param(int, 1, "evaluate labelling after every N phase-3 trials", low=1),
+}
+
+CAREGIVER_PARAMS: dict[str, Param] = {
+    "mode": Param(str, "auto", "auto: scripted from the experiment section; interactive: a human "
+                  "types the object in view and the word", choices=("auto", "interactive")),
+    "query_timeout_s": Param(float, 5.0, "seconds to wait for a label answer", low=0.01),
+    "trial_timeout_s": Param(float, 300.0, "seconds a trial may take before the caregiver aborts it",
+                             low=1.0),
+}
+
+RUN_PARAMS: dict[str, Param] = {
+    "world": Param(str, "bullet", "the world process: bullet (PyBullet) or driver (real robot)",
+                   choices=("bullet", "driver")),
+    "restart_dead": Param(bool, False, "restart a child that dies instead of stopping the run"),
+    "max_restarts": Param(int, 3, "restarts per child before the run stops", low=0),
+    "record_log": Param(bool, False, "record the whole run as an LCM log (run.lcmlog)"),
+    "progress": Param(bool, True, "show a progress bar on a terminal"),
+}
+
+SECTIONS: dict[str, Any] = {
+    "seed": Param(int, 0, "seed of the whole run", low=0),
+    "lcm": LCM_PARAMS,
+    "learner": "learner",
+    "world": "bullet_world.config:WORLD_PARAMS",
+    "driver": "hardware_driver.config:DRIVER_PARAMS",
+    "experiment": EXPERIMENT_PARAMS,
+    "caregiver": CAREGIVER_PARAMS,
+    "run": RUN_PARAMS,
+}
+
+
+def _external_spec(ref: str) -> dict[str, Param]:
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def validate_learner(raw: Any, *, source_of, key_path: str = "learner") -> dict[str, Any]:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"expected a mapping, got {raw!r}", source=source_of(key_path),
+                          key_path=key_path)
+    out: dict[str, Any] = {}
+    rest = {k: v for k, v in raw.items() if k not in LEARNER_PLUGINS}
+    for key in rest:
+        if key not in LEARNER_PARAMS:
+            known = sorted([*LEARNER_PLUGINS, *LEARNER_PARAMS])
+            raise ConfigError(f"unknown key{plugins.suggest(key, known)} (known: {', '.join(known)})",
+                              source=source_of(f"{key_path}.{key}"), key_path=f"{key_path}.{key}")
+    for key, kind in LEARNER_PLUGINS.items():
+        if key not in raw:
+            raise ConfigError(f"missing {kind} plugin section (a mapping with 'type')",
+                              source=source_of(key_path), key_path=f"{key_path}.{key}")
+        path = f"{key_path}.{key}"
+        out[key] = plugins.validate(kind, raw[key], key_path=path, source=source_of(path))
+    for key, spec in LEARNER_PARAMS.items():
+        path = f"{key_path}.{key}"
+        out[key] = validate_params({key: spec}, {key: raw[key]} if key in raw else {},
+                                   key_path=key_path, source=source_of(path))[key]
+    return out
+
+
+def validate_config(config) -> dict[str, Any]:
+    """Check every section of a :class:`lexlcm.config.Config`; return the checked data."""
+    data = config.data
+    source_of = config.origin
+    for key in data:
+        if key not in SECTIONS:
+            raise ConfigError(f"unknown section{plugins.suggest(str(key), list(SECTIONS))} "
+                              f"(known: {', '.join(SECTIONS)})", source=source_of(str(key)),
+                              key_path=str(key))
+    out: dict[str, Any] = {}
+    for name, spec in SECTIONS.items():
+        raw = data.get(name)
+        if isinstance(spec, Param):
+            out[name] = validate_params({name: spec}, {name: raw} if name in data else {},
+                                        key_path="", source=source_of(name))[name]
+        elif spec == "learner":
+            if raw is None:
+                raise ConfigError("missing section", source=config.source, key_path=name)
+            out[name] = validate_learner(raw, source_of=source_of)
+        else:
+            params = spec if isinstance(spec, dict) else _external_spec(spec)
+            out[name] = _validate_section(params, raw or {}, name, source_of)
+    return out
+
+
+def _validate_section(params: dict[str, Param], raw: Any, key_path: str, source_of) -> dict:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"expected a mapping, got {raw!r}", source=source_of(key_path),
+                          key_path=key_path)
+    # Check key by key so that each error names the file its value came from.
+    for key in raw:
+        if key not in params:
+            known = sorted(params)
+            raise ConfigError(f"unknown key{plugins.suggest(str(key), known)} "
+                              f"(known: {', '.join(known)})",
+                              source=source_of(f"{key_path}.{key}"), key_path=f"{key_path}.{key}")
+    out = {}
+    for key, spec in params.items():
+        path = f"{key_path}.{key}"
+        out[key] = validate_params({key: spec}, {key: raw[key]} if key in raw else {},
+                                   key_path=key_path, source=source_of(path))[key]
+    return out
