@@ -1,0 +1,409 @@
+"""The learner: the paper's four sub-processes (section 2.1) composed from plugins.
+
+A. learn object-oriented behaviours        -> ``behavior`` (multi-module RL, eqs. 1-7)
+B. categorise the photometric feature space by behaviour -> ``behavior_categorizer`` (eqs. 8-11)
+C. categorise it by the caregiver's labels                -> ``label_categorizer`` (eqs. 8-11)
+D. learn the behaviour-label correspondence               -> ``association`` (eqs. 12-13)
+and the label association policy of section 2.6             -> ``label_policy``.
+
+The learner sees only pixels: every input is an RGB frame, which ``perception``
+turns into the state variable (principal-axis state, section 3.2.3) and the
+photometric features (UV histogram, section 3.2.2). Rewards and "object lost"
+come from the world's step result, as they would from the real robot.
+
+Order of calls for one trial (a node or a test drives it)::
+
+    percept = learner.begin_trial(rgb)            # module chosen photometrically (B)
+    while not done:
+        action = learner.choose_action()          # epsilon-greedy in the gated module
+        ... the world acts ...
+        learner.observe_step(action, reward, rgb_after, object_lost)
+    summary = learner.end_trial()                 # assign, re-plan (eq. 4), train B
+
+and, at any time between trials::
+
+    learner.teach_label(word, rgb)                # C, and D when learn_on = "label"
+    answer = learner.answer(rgb)                  # section 2.6
+    status = learner.status()
+
+When the behaviour categoriser (B) learns: at the end of each trial every frame
+in which the object was found is trained with the module that the trial was
+assigned to (the identification of A labels the photometric features).
+When the Hebbian network (D) learns: with ``learn_on: label`` (default) when
+the caregiver gives a word, between the label just taught and the behaviour
+that the behaviour categoriser selects for the same frame; with ``learn_on:
+capture`` (the paper's literal wording) on every frame the learner captures,
+between the best-matching behaviour and the best-matching label.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lexlcm import plugins
+from lexlcm.errors import CheckpointError
+
+N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
+ACTION_NAMES = ("kick", "circle_cw", "circle_ccw")
+
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass
+class TrialSummary:
+    """What one trial did, for the event log and Fig. 11."""
+
+    trial: int
+    module: int
+    created: bool
+    suggested_module: int | None
+    n_modules: int
+    reliability: list[float]
+    action_value_error: list[float]
+    steps: int
+    kicks: int
+    rewards: list[float]
+    actions: list[int]
+    states: list[int]
+    frames_trained: int
+
+
+@dataclass
+class Answer:
+    """The learner's answer to "what is this?" (section 2.6)."""
+
+    word: str | None
+    path: str                      # "behavior" | "label" | "none"
+    behavior: int | None
+    behavior_output: float
+    label: int | None
+    label_output: float
+    hebbian_weight: float
+    behavior_outputs: list[float] = field(default_factory=list)
+    label_outputs: list[float] = field(default_factory=list)
+    found: bool = True
+
+
+class Learner:
+    """The whole learning side of lexlcm, seeded and checkpointable.
+
+    Args:
+        config: the validated ``learner`` section (see :mod:`lexlcm.schema`).
+        seed: seed of the learner's random streams.
+    """
+
+    def __init__(self, config: dict[str, Any], seed: int):
+        self.config = config
+        self.seed = int(seed)
+        seeds = np.random.SeedSequence([self.seed, 0x1E8]).spawn(2)
+        self.features = plugins.build("features", config["features"], key_path="learner.features")
+        self.perception = plugins.build("perception", config["perception"],
+                                        key_path="learner.perception", features=self.features)
+        self.behavior = plugins.build("behavior", config["behavior"], key_path="learner.behavior",
+                                      n_states=self.perception.n_states, n_actions=N_ACTIONS,
+                                      seed=np.random.default_rng(seeds[0]))
+        dim = self.features.dim
+        self.behavior_net = plugins.build("categorizer", config["behavior_categorizer"],
+                                          key_path="learner.behavior_categorizer", dim=dim)
+        self.label_net = plugins.build("categorizer", config["label_categorizer"],
+                                       key_path="learner.label_categorizer", dim=dim)
+        self.hebbian = plugins.build("association", config["association"],
+                                     key_path="learner.association")
+        self.policy = plugins.build("label_policy", config["label_policy"],
+                                    key_path="learner.label_policy")
+        self.max_steps_per_trial = int(config.get("max_steps_per_trial", 20))
+        self.words: list[str] = []
+        self.trials_done = 0
+        self.labels_given = 0
+        # in-trial state
+        self.in_trial = False
+        self._state: int = -1
+        self._trial_features: list[np.ndarray] = []
+        self._trial_rewards: list[float] = []
+        self._trial_actions: list[int] = []
+        self._trial_states: list[int] = []
+        self._suggested: int | None = None
+        self.last_summary: TrialSummary | None = None
+
+    # ----------------------------------------------------------------- trials
+    def begin_trial(self, rgb: np.ndarray):
+        """Start a trial on the first frame; choose the module photometrically (B)."""
+        if self.in_trial:
+            raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
+        percept = self.perception.perceive(rgb)
+        self.in_trial = True
+        self._trial_features = []
+        self._trial_rewards, self._trial_actions, self._trial_states = [], [], []
+        self._suggested = None
+        if percept.found:
+            self._capture(percept.features)
+            choice = self.behavior_net.classify(percept.features)
+            if choice is not None and choice[0] < self.behavior.n_modules:
+                self._suggested = int(choice[0])
+        self._state = percept.state
+        self.behavior.begin_trial(self._suggested)
+        return percept
+
+    def choose_action(self) -> int:
+        """The next action in the current state (epsilon-greedy in the gated module)."""
+        state = self._state if self._state >= 0 else self.perception.n_states - 1
+        return int(self.behavior.select_action(state))
+
+    def observe_step(self, action: int, reward: float, rgb: np.ndarray | None,
+                     object_lost: bool):
+        """Take the world's step result and the frame seen after the action."""
+        if not self.in_trial:
+            raise RuntimeError("observe_step() outside a trial")
+        percept = self.perception.perceive(rgb) if rgb is not None else None
+        terminal = bool(object_lost) or percept is None or not percept.found
+        next_state = -1 if terminal else percept.state
+        state = self._state if self._state >= 0 else self.perception.n_states - 1
+        info = self.behavior.observe(state, int(action), float(reward), next_state, terminal)
+        self._trial_states.append(state)
+        self._trial_actions.append(int(action))
+        self._trial_rewards.append(float(reward))
+        if percept is not None and percept.found:
+            self._capture(percept.features)
+        self._state = next_state
+        return info
+
+    def end_trial(self) -> TrialSummary:
+        """Assign the trial to a module (A), re-plan, and train the behaviour net (B)."""
+        if not self.in_trial:
+            raise RuntimeError("end_trial() outside a trial")
+        result = self.behavior.end_trial()
+        module = int(result.module)
+        for x in self._trial_features:
+            self.behavior_net.train(x, module)
+        self.hebbian.resize(self.behavior.n_modules, len(self.words))
+        summary = TrialSummary(
+            trial=self.trials_done, module=module, created=bool(result.created),
+            suggested_module=self._suggested, n_modules=int(self.behavior.n_modules),
+            reliability=[float(v) for v in np.asarray(result.reliability).ravel()],
+            action_value_error=[float(v) for v in np.asarray(result.action_value_error).ravel()],
+            steps=len(self._trial_actions), kicks=self._trial_actions.count(0),
+            rewards=list(self._trial_rewards), actions=list(self._trial_actions),
+            states=list(self._trial_states), frames_trained=len(self._trial_features))
+        self.trials_done += 1
+        self.in_trial = False
+        self._trial_features = []
+        self._state = -1
+        self.last_summary = summary
+        return summary
+
+    def _capture(self, x: np.ndarray) -> None:
+        """A frame in which the object was found: keep it for B; D in capture mode."""
+        self._trial_features.append(np.asarray(x, dtype=np.float64))
+        if getattr(self.hebbian, "learn_on", "label") == "capture":
+            b = self.behavior_net.classify(x)
+            lab = self.label_net.classify(x)
+            if b is not None and lab is not None:
+                self.hebbian.resize(self.behavior.n_modules, len(self.words))
+                self.hebbian.update(int(b[0]), int(lab[0]))
+
+    # ----------------------------------------------------------------- labels
+    def teach_label(self, word: str, rgb: np.ndarray) -> bool:
+        """The caregiver names the object in ``rgb`` (C; D when learn_on = label).
+
+        Returns False (and learns nothing) when no object is found in the frame.
+        """
+        percept = self.perception.perceive(rgb)
+        if not percept.found:
+            return False
+        if word not in self.words:
+            self.words.append(word)
+        n = self.words.index(word)
+        self.label_net.ensure_categories(len(self.words))
+        self.label_net.train(percept.features, n)
+        self.hebbian.resize(self.behavior.n_modules, len(self.words))
+        if getattr(self.hebbian, "learn_on", "label") == "label":
+            b = self.behavior_net.classify(percept.features)
+            if b is not None:
+                self.hebbian.update(int(b[0]), n)
+        self.labels_given += 1
+        return True
+
+    def answer(self, rgb: np.ndarray) -> Answer:
+        """Name the object in view by the label association policy (section 2.6)."""
+        percept = self.perception.perceive(rgb)
+        if not percept.found:
+            return Answer(None, "none", None, 0.0, None, 0.0, 0.0, found=False)
+        x = percept.features
+        b = self.behavior_net.classify(x)
+        lab = self.label_net.classify(x)
+        self.hebbian.resize(self.behavior.n_modules, len(self.words))
+        decision = self.policy.decide(b, lab, self.hebbian)
+        word = None if decision.label is None else self.words[int(decision.label)]
+        return Answer(word=word, path=decision.path, behavior=decision.behavior,
+                      behavior_output=float(decision.behavior_output),
+                      label=None if decision.label is None else int(decision.label),
+                      label_output=float(decision.label_output),
+                      hebbian_weight=float(decision.hebbian_weight),
+                      behavior_outputs=[float(v) for v in self.behavior_net.outputs(x)],
+                      label_outputs=[float(v) for v in self.label_net.outputs(x)])
+
+    # ----------------------------------------------------------------- status
+    def status(self) -> dict[str, Any]:
+        s = self.last_summary
+        n = int(self.behavior.n_modules)
+        self.hebbian.resize(n, len(self.words))
+        return {
+            "n_modules": n,
+            "selected_module": -1 if s is None else s.module,
+            "reliability": [] if s is None else s.reliability,
+            "action_value_error": [] if s is None else s.action_value_error,
+            "labels": list(self.words),
+            "hebbian": np.asarray(self.hebbian.weights, dtype=np.float64).tolist(),
+            "trials_done": self.trials_done,
+            "labels_given": self.labels_given,
+        }
+
+    # ------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "seed": self.seed,
+            "config": self.config,
+            "behavior": self.behavior.state_dict(),
+            "behavior_net": self.behavior_net.state_dict(),
+            "label_net": self.label_net.state_dict(),
+            "hebbian": self.hebbian.state_dict(),
+            "words": list(self.words),
+            "trials_done": self.trials_done,
+            "labels_given": self.labels_given,
+            "in_trial": self.in_trial,
+            "state": self._state,
+            "suggested": self._suggested,
+            "trial_features": (np.stack(self._trial_features) if self._trial_features
+                               else np.zeros((0, self.features.dim))),
+            "trial_rewards": list(self._trial_rewards),
+            "trial_actions": list(self._trial_actions),
+            "trial_states": list(self._trial_states),
+            "last_summary": None if self.last_summary is None else asdict(self.last_summary),
+        }
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if d.get("format") != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"checkpoint format {d.get('format')!r}, expected "
+                                  f"{CHECKPOINT_FORMAT}")
+        self.behavior.load_state_dict(d["behavior"])
+        self.behavior_net.load_state_dict(d["behavior_net"])
+        self.label_net.load_state_dict(d["label_net"])
+        self.hebbian.load_state_dict(d["hebbian"])
+        self.words = list(d["words"])
+        self.trials_done = int(d["trials_done"])
+        self.labels_given = int(d["labels_given"])
+        self.in_trial = bool(d["in_trial"])
+        self._state = int(d["state"])
+        self._suggested = None if d["suggested"] is None else int(d["suggested"])
+        self._trial_features = [np.asarray(r) for r in np.asarray(d["trial_features"])]
+        self._trial_rewards = [float(v) for v in d["trial_rewards"]]
+        self._trial_actions = [int(v) for v in d["trial_actions"]]
+        self._trial_states = [int(v) for v in d["trial_states"]]
+        self.last_summary = None if d["last_summary"] is None else TrialSummary(**d["last_summary"])
+
+    def save(self, directory: str | Path) -> Path:
+        """Write a checkpoint atomically (write, flush, fsync, rename) into ``directory``."""
+        return save_tree(self.state_dict(), Path(directory))
+
+    @classmethod
+    def load(cls, directory: str | Path) -> "Learner":
+        """A learner that behaves exactly as the one saved in ``directory``."""
+        d = load_tree(Path(directory))
+        learner = cls(d["config"], d["seed"])
+        learner.load_state_dict(d)
+        return learner
+
+
+# ---------------------------------------------------------------- checkpoint I/O
+# A checkpoint is two files: ``state.json`` (the tree, with every numpy array
+# replaced by {"__array__": key}) and ``arrays.npz`` (the arrays). No pickle:
+# arrays are loaded with allow_pickle=False; object arrays cannot be saved.
+# ``state.json`` carries the SHA-256 of ``arrays.npz`` so a torn pair is refused.
+
+def _split(tree: Any, arrays: dict[str, np.ndarray], path: str) -> Any:
+    if isinstance(tree, np.ndarray):
+        if tree.dtype == object:
+            raise CheckpointError(f"refusing to save an object array at {path}")
+        key = f"a{len(arrays)}"
+        arrays[key] = tree
+        return {"__array__": key}
+    if isinstance(tree, dict):
+        return {str(k): _split(v, arrays, f"{path}/{k}") for k, v in tree.items()}
+    if isinstance(tree, (list, tuple)):
+        return [_split(v, arrays, f"{path}/{i}") for i, v in enumerate(tree)]
+    if isinstance(tree, np.generic):
+        return tree.item()
+    return tree
+
+
+def _join(tree: Any, arrays) -> Any:
+    if isinstance(tree, dict):
+        if set(tree) == {"__array__"}:
+            return arrays[tree["__array__"]]
+        return {k: _join(v, arrays) for k, v in tree.items()}
+    if isinstance(tree, list):
+        return [_join(v, arrays) for v in tree]
+    return tree
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def save_tree(tree: dict[str, Any], directory: Path) -> Path:
+    """Save a state tree as ``state.json`` + ``arrays.npz``, atomically."""
+    import hashlib
+    import io
+
+    directory.mkdir(parents=True, exist_ok=True)
+    arrays: dict[str, np.ndarray] = {}
+    skeleton = _split(tree, arrays, "")
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    blob = buf.getvalue()
+    digest = hashlib.sha256(blob).hexdigest()
+    # The arrays go first under a name tied to their digest; state.json, renamed
+    # last, is what makes the new checkpoint current.
+    _atomic_write(directory / f"arrays-{digest[:16]}.npz", blob)
+    meta = {"arrays": f"arrays-{digest[:16]}.npz", "sha256": digest, "tree": skeleton}
+    _atomic_write(directory / "state.json", json.dumps(meta).encode())
+    for old in directory.glob("arrays-*.npz"):
+        if old.name != meta["arrays"]:
+            old.unlink(missing_ok=True)
+    return directory / "state.json"
+
+
+def load_tree(directory: Path) -> dict[str, Any]:
+    """Load a state tree saved by :func:`save_tree`; CheckpointError if it is damaged."""
+    import hashlib
+    import io
+
+    state = directory / "state.json"
+    try:
+        meta = json.loads(state.read_text())
+        blob = (directory / meta["arrays"]).read_bytes()
+    except FileNotFoundError as e:
+        raise CheckpointError(f"{directory}: no checkpoint ({e.filename} missing)") from e
+    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"{state}: corrupted checkpoint ({e})") from e
+    if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
+        raise CheckpointError(f"{directory / meta['arrays']}: checksum mismatch "
+                              "(truncated or corrupted checkpoint)")
+    try:
+        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except Exception as e:  # a damaged npz raises many kinds of errors
+        raise CheckpointError(f"{directory / meta['arrays']}: unreadable arrays ({e})") from e
+    return _join(meta["tree"], arrays)
