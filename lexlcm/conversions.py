@@ -1,0 +1,162 @@
+"""Every conversion between LCM messages and core objects, as ``x_to_msg`` /
+``x_from_msg`` pairs (style.md; pyrobosim's ``ros_conversions.py``).
+
+Nodes call these and nothing else to build or read a message, so the meaning of
+each field (PROTOCOL.md) is implemented once. Each pair has a round-trip test
+(tests/test_conversions.py).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from lexlcm.errors import MessageError
+from lexlcm.msgs import (camera_frame_t, label_answer_t, label_query_t, learner_status_t)
+
+ENCODINGS = {"rgb8": 3, "uyvy": 2}
+PATHS = {"none": label_answer_t.PATH_NONE, "behavior": label_answer_t.PATH_BEHAVIOR,
+         "label": label_answer_t.PATH_LABEL}
+PATH_NAMES = {v: k for k, v in PATHS.items()}
+
+
+def now_utime() -> int:
+    """Microseconds since the Unix epoch (the ``utime`` of every message)."""
+    return int(time.time() * 1e6)
+
+
+def image_to_msg(rgb: np.ndarray, *, frame_seq: int, camera_utime: int = 0,
+                 trial_id: int = -1) -> camera_frame_t:
+    """An (H, W, 3) uint8 RGB image as a ``camera_frame_t`` (encoding ``rgb8``)."""
+    rgb = np.ascontiguousarray(rgb)
+    if rgb.dtype != np.uint8 or rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"expected an (H, W, 3) uint8 RGB image, got {rgb.dtype} {rgb.shape}")
+    msg = camera_frame_t()
+    msg.utime = now_utime()
+    msg.frame_seq = int(frame_seq)
+    msg.camera_utime = int(camera_utime)
+    msg.height, msg.width = int(rgb.shape[0]), int(rgb.shape[1])
+    msg.stride = msg.width * 3
+    msg.encoding = "rgb8"
+    msg.trial_id = int(trial_id)
+    msg.data = rgb.tobytes()
+    msg.size = len(msg.data)
+    return msg
+
+
+def image_from_msg(msg: camera_frame_t, *, channel: str = "CAMERA") -> np.ndarray:
+    """The RGB image in a ``camera_frame_t`` (rgb8 or uyvy), as (H, W, 3) uint8.
+
+    Raises:
+        MessageError: sizes that do not fit the encoding (names the channel).
+    """
+    bpp = ENCODINGS.get(msg.encoding)
+    if bpp is None:
+        raise MessageError(f"{channel}: unknown encoding {msg.encoding!r} "
+                           f"(known: {', '.join(ENCODINGS)})")
+    if msg.width <= 0 or msg.height <= 0 or msg.stride < msg.width * bpp \
+            or msg.size != msg.stride * msg.height or len(msg.data) != msg.size:
+        raise MessageError(f"{channel}: frame {msg.frame_seq} has inconsistent sizes "
+                           f"(width {msg.width}, height {msg.height}, stride {msg.stride}, "
+                           f"size {msg.size}, {len(msg.data)} bytes of data)")
+    rows = np.frombuffer(msg.data, dtype=np.uint8).reshape(msg.height, msg.stride)
+    pixels = rows[:, : msg.width * bpp]
+    if msg.encoding == "rgb8":
+        return np.ascontiguousarray(pixels.reshape(msg.height, msg.width, 3))
+    import cv2  # uyvy: the FireFly2's 320x240 YUV422 mode
+
+    return cv2.cvtColor(np.ascontiguousarray(pixels.reshape(msg.height, msg.width, 2)),
+                        cv2.COLOR_YUV2RGB_UYVY)
+
+
+def query_to_msg(rgb: np.ndarray, query_id: int) -> label_query_t:
+    msg = label_query_t()
+    msg.utime = now_utime()
+    msg.query_id = int(query_id)
+    msg.frame = image_to_msg(rgb, frame_seq=-1)
+    return msg
+
+
+def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY") -> tuple[int, np.ndarray]:
+    return int(msg.query_id), image_from_msg(msg.frame, channel=channel)
+
+
+def answer_to_msg(answer: Any, query_id: int) -> label_answer_t:
+    """A :class:`lexlcm.core.learner.Answer` as a ``label_answer_t``."""
+    msg = label_answer_t()
+    msg.utime = now_utime()
+    msg.query_id = int(query_id)
+    msg.word = answer.word or ""
+    msg.path = PATHS[answer.path]
+    msg.object_found = bool(answer.found)
+    msg.behavior = -1 if answer.behavior is None else int(answer.behavior)
+    msg.behavior_output = float(answer.behavior_output)
+    msg.label = -1 if answer.label is None else int(answer.label)
+    msg.label_output = float(answer.label_output)
+    msg.hebbian_weight = float(answer.hebbian_weight)
+    msg.behavior_outputs = [float(v) for v in answer.behavior_outputs]
+    msg.n_behavior_outputs = len(msg.behavior_outputs)
+    msg.label_outputs = [float(v) for v in answer.label_outputs]
+    msg.n_label_outputs = len(msg.label_outputs)
+    return msg
+
+
+def answer_from_msg(msg: label_answer_t) -> dict[str, Any]:
+    return {"query_id": int(msg.query_id), "word": msg.word or None,
+            "path": PATH_NAMES.get(msg.path, "none"), "found": bool(msg.object_found),
+            "behavior": None if msg.behavior < 0 else int(msg.behavior),
+            "behavior_output": float(msg.behavior_output),
+            "label": None if msg.label < 0 else int(msg.label),
+            "label_output": float(msg.label_output),
+            "hebbian_weight": float(msg.hebbian_weight),
+            "behavior_outputs": list(msg.behavior_outputs),
+            "label_outputs": list(msg.label_outputs)}
+
+
+def status_to_msg(status: dict[str, Any], *, seq: int, last_label_seq: int,
+                  last_trial_id: int, phase: str = "", state: str = "") -> learner_status_t:
+    """``Learner.status()`` as a ``learner_status_t`` (per-module arrays padded to n_modules)."""
+    msg = learner_status_t()
+    msg.utime = now_utime()
+    msg.seq = int(seq)
+    n = int(status["n_modules"])
+    msg.n_modules = n
+    msg.selected_module = int(status["selected_module"])
+
+    def pad(values: list[float]) -> list[float]:
+        values = [float(v) for v in values][:n]
+        return values + [float("nan")] * (n - len(values))
+
+    msg.reliability = pad(status["reliability"])
+    msg.action_value_error = pad(status["action_value_error"])
+    msg.labels = list(status["labels"])
+    msg.n_labels = len(msg.labels)
+    weights = np.asarray(status["hebbian"], dtype=np.float64).reshape(n, msg.n_labels) \
+        if n * msg.n_labels else np.zeros((n, msg.n_labels))
+    msg.hebbian_rows, msg.hebbian_cols = weights.shape
+    msg.hebbian_weights = weights.ravel().tolist()
+    msg.n_hebbian = len(msg.hebbian_weights)
+    msg.trials_done = int(status["trials_done"])
+    msg.labels_given = int(status["labels_given"])
+    msg.last_label_seq = int(last_label_seq)
+    msg.last_trial_id = int(last_trial_id)
+    msg.phase = phase
+    msg.state = state
+    return msg
+
+
+def status_from_msg(msg: learner_status_t) -> dict[str, Any]:
+    weights = np.asarray(msg.hebbian_weights, dtype=np.float64)
+    if msg.hebbian_rows * msg.hebbian_cols != weights.size:
+        raise MessageError(f"LEARNER_STATUS: {weights.size} Hebbian weights for a "
+                           f"{msg.hebbian_rows}x{msg.hebbian_cols} network")
+    return {"n_modules": int(msg.n_modules), "selected_module": int(msg.selected_module),
+            "reliability": list(msg.reliability),
+            "action_value_error": list(msg.action_value_error),
+            "labels": list(msg.labels),
+            "hebbian": weights.reshape(msg.hebbian_rows, msg.hebbian_cols).tolist(),
+            "trials_done": int(msg.trials_done), "labels_given": int(msg.labels_given),
+            "last_label_seq": int(msg.last_label_seq), "last_trial_id": int(msg.last_trial_id),
+            "phase": msg.phase, "state": msg.state}

@@ -1,0 +1,324 @@
+"""``lexlcm run``: the paper's experiment as three supervised processes over LCM.
+
+The run:
+
+1. resolves the config (file, ``--set``, ``--seed``), gives the run a channel
+   prefix of its own (unless the config sets one) so that runs on one host
+   cannot hear each other, and writes the exact config to ``OUT/config.yaml``;
+2. renders the test images of section 3.5 once into ``OUT/test_images.npz``
+   (or uses ``experiment.test_images_file``);
+3. starts ``lexlcm world`` (or ``lexlcm driver``), ``lexlcm learner`` and
+   ``lexlcm caregiver`` as child processes on the config it wrote, and watches
+   them: a child that dies stops the run with a message naming it (or, with
+   ``--restart-dead``, is started again, up to ``run.max_restarts`` times);
+4. shows progress from the caregiver's heartbeats (phase, trial, modules,
+   success rate);
+5. when the caregiver has finished, stops the others, adds ``wall_seconds`` to
+   ``summary.json`` and draws the plots.
+
+``--seeds A-B`` runs several seeds one after another into ``OUT/seed<N>/`` and
+writes ``OUT/sweep.json`` (mean and spread of the success curves) and its plot.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lexlcm.config import Config, apply_override, load_from_args
+from lexlcm.errors import ConfigError, LexlcmError
+
+CHILD_NAMES = ("world", "learner", "caregiver")
+
+
+class ChildDied(LexlcmError):
+    """A child process of the run exited before the caregiver finished."""
+
+    exit_code = 1
+
+
+@dataclass
+class Child:
+    name: str
+    argv: list[str]
+    log_path: Path
+    proc: subprocess.Popen | None = None
+    restarts: int = 0
+    started: list[float] = field(default_factory=list)
+
+    def start(self, env: dict[str, str]) -> None:
+        log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(self.argv, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+        self.started.append(time.monotonic())
+
+    def stop(self, timeout: float = 10.0) -> None:
+        if self.proc is None or self.proc.poll() is not None:
+            return
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(5)
+
+    def last_lines(self, n: int = 3) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``0-4`` -> [0, 1, 2, 3, 4]; ``1,3,5`` -> [1, 3, 5]."""
+    seeds: list[int] = []
+    try:
+        for part in text.split(","):
+            part = part.strip()
+            if "-" in part:
+                lo, hi = part.split("-", 1)
+                seeds.extend(range(int(lo), int(hi) + 1))
+            elif part:
+                seeds.append(int(part))
+    except ValueError as e:
+        raise ConfigError(f"expected seeds like 0-9 or 1,3,5, got {text!r}",
+                          source="--seeds") from e
+    if not seeds or any(s < 0 for s in seeds):
+        raise ConfigError(f"expected non-negative seeds, got {text!r}", source="--seeds")
+    return seeds
+
+
+def _default_out(config: Config, args) -> Path:
+    name = Path(args.config).stem if args.config else "default"
+    return Path("results") / f"{name}-seed{config.data['seed']}"
+
+
+def prepare(config: Config, out: Path) -> Path:
+    """Write the run's config (with its own channel prefix) into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    if not config.data["lcm"]["prefix"]:
+        apply_override(config, "lcm.prefix", f"lexlcm{os.getpid()}/", source="lexlcm run")
+    path = out / "config.yaml"
+    config.save(path)
+    return path
+
+
+def ensure_test_images(config: Config, out: Path) -> Path:
+    """The test images of section 3.5, rendered once per results directory."""
+    given = config.data["experiment"]["test_images_file"]
+    if given:
+        path = Path(given)
+        if not path.exists():
+            raise ConfigError("no such file", source=config.origin("experiment.test_images_file"),
+                              key_path="experiment.test_images_file")
+        return path
+    path = out / "test_images.npz"
+    if not path.exists():
+        from bullet_world.testimages import generate_for_config
+
+        generate_for_config(config.data, path)
+    return path
+
+
+def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
+             progress: bool, resume: bool = False) -> dict[str, Any]:
+    """Run the experiment once; return its summary (also in ``out/summary.json``)."""
+    t0 = time.monotonic()
+    config_path = prepare(config, out)
+    images = ensure_test_images(config, out)
+    exe = [sys.executable, "-m", "lexlcm"]
+    world_cmd = "world" if config.data["run"]["world"] == "bullet" else "driver"
+    learner_dir = out / "learner"
+
+    def learner_argv(from_checkpoint: bool) -> list[str]:
+        argv = [*exe, "learner", str(config_path), "--out", str(learner_dir)]
+        # A learner started again continues from its last checkpoint (issue 7).
+        if from_checkpoint and (learner_dir / "checkpoint" / "state.json").exists():
+            argv += ["--resume", str(learner_dir)]
+        return argv
+
+    caregiver_argv = [*exe, "caregiver", str(config_path), "--out", str(out),
+                      "--set", f"experiment.test_images_file={images}"]
+    children = [
+        Child("world", [*exe, world_cmd, str(config_path)], out / "world.log"),
+        Child("learner", learner_argv(resume), out / "learner.log"),
+        Child("caregiver", caregiver_argv, out / "caregiver.log"),
+    ]
+    recorder = None
+    if record or config.data["run"]["record_log"]:
+        recorder = Child("recorder", [*exe, "record", str(out / "run.lcmlog"), "--channels",
+                                      f"{config.data['lcm']['prefix']}.*"], out / "recorder.log")
+    env = dict(os.environ)
+    if config.data["lcm"]["url"]:
+        env["LCM_DEFAULT_URL"] = config.data["lcm"]["url"]
+    max_restarts = int(config.data["run"]["max_restarts"])
+    monitor = _ProgressMonitor(config, enabled=progress)
+    try:
+        if recorder is not None:
+            recorder.start(env)
+            time.sleep(0.3)
+        for child in children:
+            child.start(env)
+        caregiver = children[-1]
+        while True:
+            monitor.poll(0.2)
+            code = caregiver.proc.poll()
+            if code is not None:
+                if code != 0:
+                    raise ChildDied(f"caregiver exited with status {code}: "
+                                    f"{caregiver.last_lines()} (log: {caregiver.log_path})")
+                break
+            for child in children[:-1]:
+                code = child.proc.poll()
+                if code is None:
+                    continue
+                if restart_dead and child.restarts < max_restarts:
+                    child.restarts += 1
+                    monitor.write(f"{child.name} exited with status {code}; restarting "
+                                  f"({child.restarts}/{max_restarts})")
+                    if child.name == "learner":
+                        child.argv = learner_argv(True)
+                    child.start(env)
+                else:
+                    raise ChildDied(f"{child.name} exited with status {code}: "
+                                    f"{child.last_lines()} (log: {child.log_path})")
+    finally:
+        monitor.close()
+        for child in reversed(children):
+            child.stop()
+        if recorder is not None:
+            recorder.stop()
+    summary_path = out / "summary.json"
+    if not summary_path.exists():
+        raise ChildDied(f"caregiver finished without writing {summary_path}")
+    summary = json.loads(summary_path.read_text())
+    summary["wall_seconds"] = round(time.monotonic() - t0, 3)
+    summary["restarts"] = {c.name: c.restarts for c in children}
+    summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    from lexlcm.plots import plot_results
+
+    plot_results(out)
+    return summary
+
+
+class _ProgressMonitor:
+    """Shows the caregiver's progress (sent in its heartbeat state) as a progress bar."""
+
+    def __init__(self, config: Config, enabled: bool):
+        self.enabled = enabled and config.data["run"]["progress"]
+        self.node = None
+        self.bar = None
+        self.last_state = ""
+        if not self.enabled:
+            return
+        from lexlcm.msgs import heartbeat_t
+        from lexlcm.node import Node
+
+        self.node = Node("run-monitor", url=config.data["lcm"]["url"],
+                         prefix=config.data["lcm"]["prefix"], heartbeat_period_s=None)
+        self.node.subscribe("HEARTBEAT", heartbeat_t, self._on_heartbeat, queue="latest")
+        from tqdm import tqdm
+
+        exp = config.data["experiment"]
+        total = exp["phase1_trials"] + exp["phase2_repetitions"] * len(exp["training_objects"]) \
+            + exp["phase3_trials"]
+        self.bar = tqdm(total=total, unit="step", dynamic_ncols=True,
+                        disable=not sys.stderr.isatty())
+
+    def _on_heartbeat(self, channel: str, msg) -> None:
+        if msg.node != "caregiver" or msg.state == self.last_state:
+            return
+        self.last_state = msg.state
+        counters = dict(zip(msg.counter_names, msg.counter_values))
+        if self.bar is not None:
+            self.bar.n = int(counters.get("progress", self.bar.n))
+            self.bar.set_description_str(msg.state, refresh=True)
+
+    def poll(self, timeout: float) -> None:
+        if self.node is None:
+            time.sleep(timeout)
+            return
+        self.node.spin_once(timeout)
+
+    def write(self, text: str) -> None:
+        if self.bar is not None:
+            self.bar.write(text)
+        else:
+            print(text, file=sys.stderr)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.node is not None:
+            self.node.close()
+
+
+def sweep(config: Config, seeds: list[int], out: Path, **kwargs) -> dict[str, Any]:
+    """Run every seed into ``out/seed<N>`` and write ``out/sweep.json``."""
+    summaries = []
+    for seed in seeds:
+        apply_override(config, "seed", seed, source="--seeds")
+        apply_override(config, "lcm.prefix", "", source="--seeds")
+        summaries.append(run_once(config, out / f"seed{seed}", **kwargs))
+        print(f"seed {seed}: " + _one_line(summaries[-1]), flush=True)
+    result = {"seeds": seeds, "summaries": summaries, "success": _spread(summaries)}
+    (out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
+    from lexlcm.plots import plot_results
+
+    plot_results(out)
+    return result
+
+
+def _spread(summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    trials = sorted({e["trial"] for s in summaries for e in s["success"]})
+    table = np.full((len(summaries), len(trials)), np.nan)
+    for i, s in enumerate(summaries):
+        for e in s["success"]:
+            table[i, trials.index(e["trial"])] = e["mean"]
+    return {"seeds": [s["seed"] for s in summaries], "trial": trials,
+            "mean": np.nanmean(table, 0).tolist(), "std": np.nanstd(table, 0).tolist(),
+            "min": np.nanmin(table, 0).tolist(), "max": np.nanmax(table, 0).tolist()}
+
+
+def _one_line(s: dict[str, Any]) -> str:
+    cons = s.get("module_consistency") or {}
+    worst = min((v for v in cons.values() if v is not None), default=None)
+    return (f"modules={s['modules']} min_consistency={worst} bijection={s['hebbian_bijection']} "
+            f"success_before={s.get('success_before')} success_at_12={s.get('success_at_12')} "
+            f"trials_to_80={s['trials_to_80']} wall={s.get('wall_seconds')}s")
+
+
+def main(args) -> int:
+    config = load_from_args(args)
+    kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
+                  record=bool(args.record), progress=not args.quiet)
+    if args.seeds:
+        out = Path(args.out or "results/sweep")
+        sweep(config, parse_seeds(args.seeds), out, **kwargs)
+        print(f"results: {out}")
+        return 0
+    if args.resume:
+        out = Path(args.resume)
+        if not (out / "config.yaml").exists():
+            raise ConfigError("no config.yaml: not a results directory", source=str(out))
+        from lexlcm.config import load_config
+
+        config = load_config(out / "config.yaml", args.overrides)
+        summary = run_once(config, out, resume=True, **kwargs)
+    else:
+        out = Path(args.out) if args.out else _default_out(config, args)
+        summary = run_once(config, out, **kwargs)
+    print(_one_line(summary))
+    print(f"results: {out}")
+    return 0
