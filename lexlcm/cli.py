@@ -149,7 +149,7 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
     "plot": ("lexlcm.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
     "bench": ("lexlcm.bench:main", "run a benchmark from tools/ and print its figures", _add_bench),
     "config": ("lexlcm.config_cli:main", "show, check or list configs and plugins", _add_config),
-    "testimages": ("bullet_world.testimages:main", "render the labelled test images of "
+    "testimages": ("lexlcm.testimages_cli:main", "render the labelled test images of "
                    "section 3.5 to an .npz file", _add_testimages),
 }
 

@@ -100,8 +100,10 @@ def _type_ok(kind: type, value: Any) -> bool:
 
 def check_value(spec: Param, value: Any, *, key_path: str, source: str | None) -> Any:
     """Validate one value against its spec and return it (ints widened to float)."""
+    original = value
+
     def fail() -> ConfigError:
-        return ConfigError(f"expected {spec.describe()}, got {value!r}",
+        return ConfigError(f"expected {spec.describe()}, got {original!r}",
                            source=source, key_path=key_path)
 
     if value is None:
@@ -138,13 +140,24 @@ def suggest(name: str, options: list[str]) -> str:
     return f"; did you mean {close[0]!r}?" if close else ""
 
 
+Source = "str | None | Callable[[str], str | None]"
+
+
+def _source_at(source: Any, key_path: str) -> str | None:
+    """``source`` is a file name, or a function of the key path (per-key origins)."""
+    return source(key_path) if callable(source) else source
+
+
 def validate_params(params: Mapping[str, Param], raw: Mapping[str, Any], *,
-                    key_path: str, source: str | None,
+                    key_path: str, source: Source,
                     ignore: tuple[str, ...] = ()) -> dict[str, Any]:
     """Check ``raw`` against ``params``: unknown keys, missing required keys,
-    types and ranges. Returns the values with defaults filled in."""
+    types and ranges. Returns the values with defaults filled in.
+
+    ``source`` names the file the values came from, or is a function from a key
+    path to the file that key came from (merged configs)."""
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"expected a mapping, got {raw!r}", source=source,
+        raise ConfigError(f"expected a mapping, got {raw!r}", source=_source_at(source, key_path),
                           key_path=key_path or None)
     prefix = f"{key_path}." if key_path else ""
     out: dict[str, Any] = {}
@@ -155,13 +168,14 @@ def validate_params(params: Mapping[str, Param], raw: Mapping[str, Any], *,
             known = sorted(params)
             raise ConfigError(
                 f"unknown key{suggest(str(key), known)} (known: {', '.join(known) or 'none'})",
-                source=source, key_path=f"{prefix}{key}")
+                source=_source_at(source, f"{prefix}{key}"), key_path=f"{prefix}{key}")
     for key, spec in params.items():
         if key in raw:
-            out[key] = check_value(spec, raw[key], key_path=f"{prefix}{key}", source=source)
+            out[key] = check_value(spec, raw[key], key_path=f"{prefix}{key}",
+                                   source=_source_at(source, f"{prefix}{key}"))
         elif spec.default is REQUIRED:
             raise ConfigError(f"missing required key ({spec.describe()})",
-                              source=source, key_path=f"{prefix}{key}")
+                              source=_source_at(source, key_path), key_path=f"{prefix}{key}")
         else:
             out[key] = copy.deepcopy(spec.default)
     return out
@@ -224,10 +238,12 @@ def lookup(kind: str, name: Any, *, key_path: str, source: str | None) -> type[P
     return options[name]
 
 
-def validate(kind: str, raw: Any, *, key_path: str, source: str | None = None
+def validate(kind: str, raw: Any, *, key_path: str, source: Source = None
              ) -> dict[str, Any]:
     """Check a plugin section without building it; return ``{type, **params}`` with
     defaults filled in (what :func:`build` would pass to the constructor)."""
+    whole = source
+    source = _source_at(whole, key_path)
     if not isinstance(raw, Mapping):
         raise ConfigError(f"expected a mapping with a 'type' key, got {raw!r}",
                           source=source, key_path=key_path)
@@ -242,8 +258,9 @@ def validate(kind: str, raw: Any, *, key_path: str, source: str | None = None
         except Exception as e:  # any failure in user code is a config error here
             raise ConfigError(f"cannot import plugin module {module!r}: {e}",
                               source=source, key_path=f"{key_path}.import") from e
-    cls = lookup(kind, raw["type"], key_path=key_path, source=source)
-    values = validate_params(cls.params, raw, key_path=key_path, source=source,
+    cls = lookup(kind, raw["type"], key_path=key_path,
+                 source=_source_at(whole, f"{key_path}.type"))
+    values = validate_params(cls.params, raw, key_path=key_path, source=whole,
                              ignore=("type", "import"))
     out = {"type": raw["type"], **values}
     if "import" in raw:
@@ -263,12 +280,12 @@ def build(kind: str, raw: Any, *, key_path: str, source: str | None = None,
         **context: runtime arguments that are not configuration (seed, sizes).
     """
     values = validate(kind, raw, key_path=key_path, source=source)
-    cls = lookup(kind, values.pop("type"), key_path=key_path, source=source)
+    cls = lookup(kind, values.pop("type"), key_path=key_path, source=_source_at(source, key_path))
     values.pop("import", None)
     try:
         return cls(**values, **context)
     except (ValueError, TypeError) as e:
-        raise ConfigError(str(e), source=source, key_path=key_path) from e
+        raise ConfigError(str(e), source=_source_at(source, key_path), key_path=key_path) from e
 
 
 _BUILTINS_LOADED = False

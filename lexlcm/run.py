@@ -125,7 +125,7 @@ def ensure_test_images(config: Config, out: Path) -> Path:
         return path
     path = out / "test_images.npz"
     if not path.exists():
-        from bullet_world.testimages import generate_for_config
+        from lexlcm.testimages_cli import generate_for_config
 
         generate_for_config(config.data, path)
     return path

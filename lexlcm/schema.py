@@ -124,11 +124,8 @@ def validate_learner(raw: Any, *, source_of, key_path: str = "learner") -> dict[
             raise ConfigError(f"missing {kind} plugin section (a mapping with 'type')",
                               source=source_of(key_path), key_path=f"{key_path}.{key}")
         path = f"{key_path}.{key}"
-        out[key] = plugins.validate(kind, raw[key], key_path=path, source=source_of(path))
-    for key, spec in LEARNER_PARAMS.items():
-        path = f"{key_path}.{key}"
-        out[key] = validate_params({key: spec}, {key: raw[key]} if key in raw else {},
-                                   key_path=key_path, source=source_of(path))[key]
+        out[key] = plugins.validate(kind, raw[key], key_path=path, source=source_of)
+    out.update(validate_params(LEARNER_PARAMS, rest, key_path=key_path, source=source_of))
     return out
 
 
@@ -161,16 +158,4 @@ def _validate_section(params: dict[str, Param], raw: Any, key_path: str, source_
     if not isinstance(raw, Mapping):
         raise ConfigError(f"expected a mapping, got {raw!r}", source=source_of(key_path),
                           key_path=key_path)
-    # Check key by key so that each error names the file its value came from.
-    for key in raw:
-        if key not in params:
-            known = sorted(params)
-            raise ConfigError(f"unknown key{plugins.suggest(str(key), known)} "
-                              f"(known: {', '.join(known)})",
-                              source=source_of(f"{key_path}.{key}"), key_path=f"{key_path}.{key}")
-    out = {}
-    for key, spec in params.items():
-        path = f"{key_path}.{key}"
-        out[key] = validate_params({key: spec}, {key: raw[key]} if key in raw else {},
-                                   key_path=key_path, source=source_of(path))[key]
-    return out
+    return validate_params(params, raw, key_path=key_path, source=source_of)

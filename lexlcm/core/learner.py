@@ -121,6 +121,9 @@ class Learner:
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
+        #: JSON-able bookkeeping of the shell that drives the learner (e.g. the last
+        #: trial id and label seq it processed), saved with every checkpoint.
+        self.meta: dict[str, Any] = {}
         # in-trial state
         self.in_trial = False
         self._state: int = -1
@@ -149,6 +152,11 @@ class Learner:
         self._state = percept.state
         self.behavior.begin_trial(self._suggested)
         return percept
+
+    @property
+    def steps_in_trial(self) -> int:
+        """Steps observed in the current trial."""
+        return len(self._trial_actions)
 
     def choose_action(self) -> int:
         """The next action in the current state (epsilon-greedy in the gated module)."""
@@ -277,6 +285,7 @@ class Learner:
             "words": list(self.words),
             "trials_done": self.trials_done,
             "labels_given": self.labels_given,
+            "meta": dict(self.meta),
             "in_trial": self.in_trial,
             "state": self._state,
             "suggested": self._suggested,
@@ -299,6 +308,7 @@ class Learner:
         self.words = list(d["words"])
         self.trials_done = int(d["trials_done"])
         self.labels_given = int(d["labels_given"])
+        self.meta = dict(d["meta"])
         self.in_trial = bool(d["in_trial"])
         self._state = int(d["state"])
         self._suggested = None if d["suggested"] is None else int(d["suggested"])

@@ -1,0 +1,374 @@
+"""``lexlcm caregiver``: the experiment conductor of sections 3.3-3.5.
+
+Scripted (``caregiver.mode: auto``), it runs the paper's three phases against any
+world that honours PROTOCOL.md:
+
+1. behaviour learning: START_TRIAL for each object of the phase-1 schedule, and waits
+   for the learner's LEARNER_STATUS naming the trial;
+2. label teaching: PRESENT each training object, then LABEL its word about the frame
+   the world reports, in random order, ``phase2_repetitions`` times each;
+3. new objects: START_TRIAL with the new objects, and before the first trial and after
+   every ``evaluate_every`` trials, LABEL_QUERY every test image and score the answers.
+
+It writes ``events.jsonl`` (every trial, label and evaluation) and ``summary.json``
+into its output directory. Its heartbeat carries the progress (``state`` is a line
+such as ``phase 1 trial 12/60 modules 3``; counter ``progress`` counts steps done).
+
+Interactive (``--interactive``, for the real robot) a human plays the caregiver: the
+node asks on the terminal for the object in view and the word, and forwards them.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sys
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from lexlcm import conversions as conv
+from lexlcm.config import Config, load_from_args
+from lexlcm.errors import ConfigError, LexlcmError, TransportError
+from lexlcm.experiment import (phase1_schedule, phase2_schedule, phase3_schedule, read_events,
+                               summarize)
+from lexlcm.msgs import (camera_frame_t, label_answer_t, label_t, learner_status_t,
+                         step_result_t, trial_event_t, world_control_t)
+from lexlcm.node import (CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, LEARNER_STATUS, STEP_RESULT,
+                         TRIAL_EVENT, WORLD_CONTROL, HeartbeatMonitor, Node, Requester)
+
+log = logging.getLogger("lexlcm.caregiver")
+
+#: trial_index offset of label presentations: their views come from a random stream
+#: apart from the trials' (the world seeds each placement by seed and index).
+PRESENT_INDEX_BASE = 1_000_000
+
+
+class Caregiver:
+    """The conductor. ``run()`` performs the whole experiment.
+
+    Args:
+        config: the resolved config.
+        out: results directory (events.jsonl, summary.json).
+        node: an existing node (tests); default opens one from the config.
+        ask: the terminal prompt (interactive mode); default ``input``.
+    """
+
+    def __init__(self, config: Config, out: Path, node: Node | None = None,
+                 ask: Callable[[str], str] = input):
+        self.config = config
+        self.exp = config.data["experiment"]
+        self.cg = config.data["caregiver"]
+        lcm_cfg = config.data["lcm"]
+        self.out = out
+        self.node = node or Node("caregiver", url=lcm_cfg["url"], prefix=lcm_cfg["prefix"],
+                                 heartbeat_period_s=lcm_cfg["heartbeat_period_s"])
+        self.ask = ask
+        self.rng = np.random.default_rng([int(config.data["seed"]), 0xCA5E])
+        self.control = Requester(self.node, WORLD_CONTROL, TRIAL_EVENT, trial_event_t,
+                                 timeout_s=lcm_cfg["request_timeout_s"],
+                                 retries=lcm_cfg["request_retries"],
+                                 reply_seq_field="control_seq")
+        self.queries = Requester(self.node, LABEL_QUERY, LABEL_ANSWER, label_answer_t,
+                                 timeout_s=self.cg["query_timeout_s"],
+                                 retries=lcm_cfg["request_retries"],
+                                 seq_field="query_id", reply_seq_field="query_id")
+        self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
+        self.status: dict[str, Any] | None = None
+        self.trial_ends: dict[int, trial_event_t] = {}
+        self.rewards: dict[int, list[float]] = defaultdict(list)
+        self.last_frame_seq = -1
+        self.node.subscribe(LEARNER_STATUS, learner_status_t, self._on_status, queue="latest")
+        self.node.subscribe(TRIAL_EVENT, trial_event_t, self._on_trial_event, queue="deep")
+        self.node.subscribe(STEP_RESULT, step_result_t, self._on_step, queue="deep")
+        self.node.subscribe(CAMERA, camera_frame_t, self._on_frame, queue="latest")
+        self.progress = 0
+        self.node.add_counter_source(lambda: {"progress": self.progress})
+        self.label_seq = 0
+        self.events_path = out / "events.jsonl"
+        self.words = self._object_words()
+
+    # ---------------------------------------------------------------- plumbing
+    def _object_words(self) -> dict[str, str]:
+        from bullet_world.object_set import load_objects  # YAML only, no simulator
+
+        objects = load_objects(self.config.data["world"].get("objects"))
+        names = set(objects.names)
+        for key in ("training_objects", "new_objects"):
+            for i, name in enumerate(self.exp[key]):
+                if name not in names:
+                    raise ConfigError(f"unknown object {name!r} (the object set has: "
+                                      f"{', '.join(objects.names)})",
+                                      source=self.config.origin(f"experiment.{key}"),
+                                      key_path=f"experiment.{key}[{i}]")
+        return {spec.name: spec.label for spec in objects}
+
+    def _on_status(self, channel: str, msg: learner_status_t) -> None:
+        try:
+            self.status = conv.status_from_msg(msg)
+        except LexlcmError as e:
+            log.warning("%s", e)
+
+    def _on_trial_event(self, channel: str, msg: trial_event_t) -> None:
+        if msg.event == trial_event_t.END:
+            self.trial_ends[int(msg.trial_id)] = msg
+
+    def _on_step(self, channel: str, msg: step_result_t) -> None:
+        if msg.status == step_result_t.STATUS_OK:
+            self.rewards[int(msg.trial_id)].append(float(msg.reward))
+
+    def _on_frame(self, channel: str, msg: camera_frame_t) -> None:
+        self.last_frame_seq = int(msg.frame_seq)
+
+    def record(self, event: dict[str, Any]) -> None:
+        with open(self.events_path, "a") as f:
+            f.write(json.dumps(event) + "\n")
+            f.flush()
+
+    def say(self, state: str) -> None:
+        self.node.state = state
+        log.info("%s", state)
+
+    def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+        deadline = self.node.clock() + timeout_s
+        while not condition():
+            if self.node.stop_requested:
+                raise LexlcmError(f"stopped while waiting for {what}")
+            if self.node.clock() > deadline:
+                raise TransportError(f"caregiver: timed out after {timeout_s:g} s waiting for "
+                                     f"{what}")
+            self.node.spin_once(0.02)
+
+    def command(self, command: int, *, trial_id: int = -1, trial_index: int = 0,
+                object_name: str = "", phase: str = "", max_steps: int = 0) -> trial_event_t:
+        msg = world_control_t()
+        msg.command = command
+        msg.max_steps = max_steps
+        msg.trial_id = trial_id
+        msg.trial_index = trial_index
+        msg.object_name = object_name
+        msg.phase = phase
+        reply = self.control.request(msg)
+        if reply.event == trial_event_t.REFUSED:
+            raise LexlcmError(f"world refused command {command} for {object_name!r}: "
+                              f"{reply.detail}")
+        return reply
+
+    def wait_for_peers(self, timeout_s: float = 60.0) -> None:
+        """Until the learner answers with a status and the world answers a RESET."""
+        self.say("waiting for the learner")
+        self.wait_for(lambda: self.status is not None, timeout_s, "the learner's first status")
+        self.say("waiting for the world")
+        deadline = self.node.clock() + timeout_s
+        while True:
+            try:
+                self.command(world_control_t.RESET)
+                return
+            except TransportError:
+                if self.node.clock() > deadline:
+                    raise
+
+    # ---------------------------------------------------------------- phases
+    def trial(self, trial_id: int, name: str, phase: int, phase_trial: int) -> dict[str, Any]:
+        """One interaction trial: START_TRIAL, then wait for the learner to finish it."""
+        n_before = 0 if self.status is None else self.status["n_modules"]
+        self.command(world_control_t.START_TRIAL, trial_id=trial_id, trial_index=trial_id,
+                     object_name=name, phase=str(phase),
+                     max_steps=self.config.data["learner"]["max_steps_per_trial"])
+        self.wait_for(lambda: self.status is not None and self.status["last_trial_id"] >= trial_id,
+                      self.cg["trial_timeout_s"], f"the learner to finish trial {trial_id}")
+        try:
+            self.wait_for(lambda: trial_id in self.trial_ends, 1.0,
+                          f"the world's end of trial {trial_id}")
+            end = self.trial_ends.pop(trial_id)
+        except TransportError:
+            # The learner ended its side (its own step cap): close the world's side.
+            end = self.command(world_control_t.END_TRIAL, trial_id=trial_id)
+            self.trial_ends.pop(trial_id, None)
+        s = self.status
+        event = {"event": "trial", "phase": phase, "trial": trial_id, "phase_trial": phase_trial,
+                 "object": name, "module": s["selected_module"],
+                 "created": s["n_modules"] > n_before, "n_modules": s["n_modules"],
+                 "reliability": s["reliability"], "action_value_error": s["action_value_error"],
+                 "rewards": self.rewards.pop(trial_id, []), "steps": int(end.steps),
+                 "kicks": int(end.kicks), "reason": _REASONS.get(end.reason, str(end.reason))}
+        self.record(event)
+        return event
+
+    def teach(self, k: int, name: str) -> dict[str, Any]:
+        """Present an object and give its word about the frame the world reports."""
+        shown = self.command(world_control_t.PRESENT, trial_index=PRESENT_INDEX_BASE + k,
+                             object_name=name, phase="labels")
+        self.label_seq += 1
+        seq = self.label_seq
+        label = label_t()
+        label.seq = seq
+        label.word = self.words[name]
+        label.frame_seq = int(shown.first_frame_seq)
+        label.trial_id = -1
+        for _attempt in range(self.config.data["lcm"]["request_retries"] + 1):
+            self.node.publish(LABEL, label)
+            try:
+                self.wait_for(lambda: self.status is not None
+                              and self.status["last_label_seq"] >= seq,
+                              self.config.data["lcm"]["request_timeout_s"],
+                              f"the learner to take label {seq}")
+                break
+            except TransportError:
+                continue
+        else:
+            raise TransportError(f"caregiver: the learner never confirmed label {seq} "
+                                 f"({label.word!r}) on {self.node.full_channel(LABEL)!r}")
+        s = self.status
+        event = {"event": "label", "count": k + 1, "object": name, "word": label.word,
+                 "labels": s["labels"], "hebbian": s["hebbian"], "n_modules": s["n_modules"]}
+        self.record(event)
+        return event
+
+    def evaluate(self, images: dict[str, np.ndarray], phase3_trials: int) -> dict[str, Any]:
+        """Ask the learner to name every test image; score against the true words."""
+        correct: Counter[str] = Counter()
+        total: Counter[str] = Counter()
+        paths: Counter[str] = Counter()
+        names = images["names"]
+        for i in range(len(names)):
+            name = str(names[i])
+            reply = conv.answer_from_msg(self.queries.request(
+                conv.query_to_msg(images["images"][i], 0)))
+            total[name] += 1
+            paths[reply["path"]] += 1
+            if reply["word"] == str(images["labels"][i]):
+                correct[name] += 1
+        per_object = {name: correct[name] / total[name] for name in self.exp["new_objects"]
+                      if total[name]}
+        event = {"event": "evaluation", "trial": phase3_trials,
+                 "mean": float(np.mean(list(per_object.values()))) if per_object else 0.0,
+                 "per_object": per_object, "paths": dict(paths)}
+        self.record(event)
+        return event
+
+    def run(self) -> dict[str, Any]:
+        """The whole experiment; returns the summary (also written to summary.json)."""
+        t0 = time.monotonic()
+        self.out.mkdir(parents=True, exist_ok=True)
+        done = read_events(self.events_path) if self.events_path.exists() else []
+        self.wait_for_peers()
+        exp = self.exp
+        schedule1 = phase1_schedule(exp["training_objects"], exp["phase1_blocks"],
+                                    exp["phase1_trials"],
+                                    self.rng if exp["phase1_shuffle_rounds"] else None)
+        schedule2 = phase2_schedule(exp["training_objects"], exp["phase2_repetitions"], self.rng)
+        schedule3 = phase3_schedule(exp["new_objects"], exp["phase3_trials"], exp["phase3_order"],
+                                    self.rng)
+        images = self.test_images() if exp["phase3_trials"] >= 0 and exp["new_objects"] else None
+        finished_trials = {e["trial"] for e in done if e["event"] == "trial"}
+        finished_labels = {e["count"] for e in done if e["event"] == "label"}
+        finished_evals = {e["trial"] for e in done if e["event"] == "evaluation"}
+        self.label_seq = len(finished_labels)
+        n1 = len(schedule1)
+        for i, name in enumerate(schedule1):
+            self.progress = i
+            if i in finished_trials:
+                continue
+            self.say(f"phase 1 trial {i + 1}/{n1} {name} modules "
+                     f"{self.status['n_modules'] if self.status else 0}")
+            self.trial(i, name, 1, i)
+        for k, name in enumerate(schedule2):
+            self.progress = n1 + k
+            if k + 1 in finished_labels:
+                continue
+            self.say(f"phase 2 label {k + 1}/{len(schedule2)} {self.words[name]!r}")
+            self.teach(k, name)
+        success = None
+        for t in range(len(schedule3) + 1):
+            self.progress = n1 + len(schedule2) + t
+            if images is not None and t % exp["evaluate_every"] == 0 and t not in finished_evals:
+                self.say(f"phase 3 evaluating after {t} trials")
+                success = self.evaluate(images, t)["mean"]
+            if t == len(schedule3):
+                break
+            if n1 + t not in finished_trials:
+                self.say(f"phase 3 trial {t + 1}/{len(schedule3)} {schedule3[t]} success "
+                         f"{'-' if success is None else f'{success:.2f}'}")
+                self.trial(n1 + t, schedule3[t], 3, t)
+        self.progress = n1 + len(schedule2) + len(schedule3)
+        summary = summarize(read_events(self.events_path), seed=self.config.data["seed"],
+                            training_objects=exp["training_objects"], labels=self.words,
+                            first_block={n: exp["phase1_blocks"][0] if exp["phase1_blocks"] else 0
+                                         for n in exp["training_objects"]})
+        summary["caregiver_seconds"] = round(time.monotonic() - t0, 3)
+        (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        self.say("done")
+        return summary
+
+    def test_images(self) -> dict[str, np.ndarray]:
+        from bullet_world.testimages import load_test_images  # numpy only
+
+        path = self.exp["test_images_file"]
+        if not path:
+            path = self.out / "test_images.npz"
+            if not path.exists():
+                from lexlcm.testimages_cli import generate_for_config
+
+                generate_for_config(self.config.data, path)
+        return load_test_images(path)
+
+    # ---------------------------------------------------------------- interactive
+    def run_interactive(self) -> None:
+        """A human conductor on the terminal (the real robot)."""
+        self.wait_for_peers()
+        trial_id = 0 if self.status is None else self.status["last_trial_id"] + 1
+        print("lexlcm caregiver: commands: 't NAME' run a trial with object NAME in view; "
+              "'l WORD' teach WORD about the current view; 'q' quit", flush=True)
+        while not self.node.stop_requested:
+            line = self.ask("caregiver> ").strip()
+            if line in ("q", "quit", "exit"):
+                break
+            verb, _, arg = line.partition(" ")
+            if verb == "t" and arg:
+                event = self.trial(trial_id, arg, 1, trial_id)
+                print(f"trial {trial_id}: module {event['module']} of {event['n_modules']}, "
+                      f"rewards {event['rewards']}", flush=True)
+                trial_id += 1
+            elif verb == "l" and arg:
+                self.node.spin_once(0.1)
+                self.label_seq += 1
+                label = label_t()
+                label.seq, label.word, label.frame_seq, label.trial_id = \
+                    self.label_seq, arg, self.last_frame_seq, -1
+                self.node.publish(LABEL, label)
+                seq = self.label_seq
+                self.wait_for(lambda: self.status is not None
+                              and self.status["last_label_seq"] >= seq, 10.0, "the learner")
+                print(f"taught {arg!r}; labels {self.status['labels']}", flush=True)
+            else:
+                print("?  t NAME | l WORD | q", flush=True)
+
+
+_REASONS = {trial_event_t.REASON_NONE: "none", trial_event_t.REASON_KICKS_DONE: "kicks_done",
+            trial_event_t.REASON_OBJECT_LOST: "object_lost",
+            trial_event_t.REASON_STEP_LIMIT: "step_limit",
+            trial_event_t.REASON_ABORTED: "aborted"}
+
+
+def main(args) -> int:
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s caregiver %(levelname)s %(message)s")
+    config = load_from_args(args)
+    out = Path(args.out) if args.out else Path("results") / "caregiver"
+    caregiver = Caregiver(config, out)
+    caregiver.node.install_signal_handlers()
+    log.info("caregiver up (pid %d) on %s prefix %r", os.getpid(), caregiver.node.url,
+             caregiver.node.prefix)
+    try:
+        if args.interactive or config.data["caregiver"]["mode"] == "interactive":
+            caregiver.run_interactive()
+        else:
+            caregiver.run()
+    finally:
+        caregiver.node.close()
+    return 0
