@@ -1,0 +1,600 @@
+"""``lexlcm driver``: the real robot on the world's LCM channels (lcmtypes/PROTOCOL.md).
+
+The driver is to the FireFly2 and the kicker what ``bullet_world`` is to
+PyBullet: it publishes CAMERA, answers ACTION with STEP_RESULT and
+WORLD_CONTROL with TRIAL_EVENT, and beats on HEARTBEAT, so that the learner
+cannot tell the two apart. Differences that the protocol allows:
+
+* CAMERA carries every camera frame (30 Hz), not only the ones asked for;
+  the named frames (``first_frame_seq``, ``step_result_t.frame_seq``) are the
+  first frames captured after the scene was ready or the action finished.
+* Nobody places objects: the caregiver is a human. START_TRIAL and PRESENT
+  wait up to ``driver.start_wait_s`` for the learner's perception to find an
+  object in view, and are REFUSED (``detail`` says so) if none appears.
+* The reward and the loss come from vision (no ground truth): the object's
+  image centroid before and after an action is back-projected onto the floor
+  (:mod:`hardware_driver.geometry`), the robot's own motion is taken out, and
+  the distance times ``reward_scale`` is the reward (paper Sec. 3.2.3). The
+  object is lost when the perception has not found it in ``lost_frames``
+  consecutive frames; a trial ends after 5 kicks or when the object is lost
+  (Sec. 3.3), or at the step limit.
+
+One thread does everything: the main loop grabs a frame, publishes it and
+spins the node once; while an action runs (inside the ACTION handler) the
+kicker link calls :meth:`Driver.pump` whenever it waits, so frames and
+heartbeats keep flowing during a kick. SIGINT/SIGTERM stop the loop (or abort
+the running action, motors stopped), then the camera's ISO transmission is
+switched off and the serial port closed.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from hardware_driver.camera import Camera, FrameSequencer, frame_to_msg, open_camera
+from hardware_driver.config import DriverConfig
+from hardware_driver.geometry import (IDENTITY, BaseMove, GroundPlaneCamera, approach_move,
+                                      circle_move, displacement)
+from hardware_driver.kicker import KickerLink
+from hardware_driver.tracking import ObjectWatch
+from lexlcm.conversions import image_from_msg
+from lexlcm.errors import HardwareError
+from lexlcm.msgs import action_t, camera_frame_t, step_result_t, trial_event_t, world_control_t
+from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL, Node, Replier)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["NODE_NAME", "Driver", "main"]
+
+#: The driver's name in heartbeats.
+NODE_NAME = "hardware_driver"
+#: An approach turning less than this is skipped (with approach_tolerance_m).
+APPROACH_TOLERANCE_DEG = 2.0
+
+
+class _Interrupted(Exception):
+    """Stop was requested (signal, SHUTDOWN) while an action or a start was running."""
+
+
+@dataclass
+class _Trial:
+    trial_id: int
+    trial_index: int
+    object_name: str
+    phase: str
+    max_kicks: int
+    max_steps: int
+    kicks: int = 0
+    steps: int = 0
+    reason: int = trial_event_t.REASON_NONE
+    last_frame_seq: int = -1
+
+
+class Driver:
+    """The driver's logic on a :class:`~lexlcm.node.Node`.
+
+    Life cycle: ``open()`` (kicker handshake, camera open and start), ``run()``
+    (until stop, SIGINT/SIGTERM or SHUTDOWN), ``close()`` (camera stopped,
+    motors stopped, port closed). Tests may call :meth:`pump` and
+    ``node.spin_once`` themselves instead of ``run``.
+
+    Args:
+        node: the node to publish and subscribe on (not closed by the driver).
+        camera: the frame source (not yet opened).
+        kicker: the kicker link (not yet opened).
+        config: the driver parameters.
+        perception: the learner's perception plugin (finds the object in a frame).
+    """
+
+    def __init__(self, node: Node, camera: Camera, kicker: KickerLink, config: DriverConfig,
+                 perception: Any):
+        self.node = node
+        self.camera = camera
+        self.kicker = kicker
+        self.config = config
+        self.perception = perception
+        self.sequencer = FrameSequencer(camera.frame_rate_hz)
+        self.watch = ObjectWatch(lost_frames=config.lost_frames,
+                                 settle_frames=config.settle_frames, settle_px=config.settle_px)
+        #: frame_seq of the last frame published (or about to be, for a held frame).
+        self.last_frame_seq = -1
+        self.stats = {"frames": 0, "frames_lost": 0, "max_frames_behind": 0, "actions": 0,
+                      "kicks": 0, "trials": 0}
+        self._trial: _Trial | None = None
+        self._last_trial: _Trial | None = None
+        self._event_seq = 0
+        self._ground: GroundPlaneCamera | None = None
+        self._ground_size: tuple[int, int] | None = None
+        self._busy = False
+        self._beat_at = 0.0
+        self._last_frame_at: float | None = None
+        self._opened = False
+        self._shutdown = False
+        #: A hardware failure inside a handler; ``run`` raises it after stopping.
+        self.fatal: HardwareError | None = None
+        self.action_replier = Replier(node, ACTION, action_t, STEP_RESULT, self._on_action)
+        self.control_replier = Replier(node, WORLD_CONTROL, world_control_t, TRIAL_EVENT,
+                                       self._on_control, reply_seq_field="control_seq")
+        node.add_counter_source(self._counters)
+
+    # ------------------------------------------------------------------ life cycle
+
+    def open(self) -> None:
+        """Check the kicker firmware, then open and start the camera.
+
+        Raises:
+            HardwareError: either device is missing or does not answer.
+        """
+        firmware = self.kicker.open()
+        log.info("kicker on %s: %s", self.kicker.port, firmware)
+        self.camera.open()
+        try:
+            self.camera.start()
+        except BaseException:
+            self.camera.close()
+            raise
+        self._opened = True
+        self._last_frame_at = self.node.clock()
+        log.info("camera %s started at %g Hz", self.camera.source, self.camera.frame_rate_hz)
+
+    def run(self) -> None:
+        """Publish frames and answer requests until stopped; then re-raise a hardware failure.
+
+        Raises:
+            HardwareError: the camera or the kicker failed (after the loop stopped).
+        """
+        if not self._opened:
+            raise HardwareError("the driver must be opened before run()")
+        self.node.state = "idle"
+        while not self.node.stop_requested and not self._shutdown:
+            self.pump()
+            self.node.spin_once(0.0)
+        self.node.state = "stopping"
+        if self.fatal is not None:
+            raise self.fatal
+
+    def close(self) -> None:
+        """Stop the camera (ISO transmission off), stop the motors, close the port. Idempotent."""
+        errors = []
+        try:
+            self.camera.close()
+        except Exception as e:  # keep releasing the rest
+            errors.append(e)
+        if self.kicker.is_open:
+            if self.kicker.firmware is not None:  # it answered once: worth telling it to stop
+                try:
+                    self.kicker.stop()
+                except HardwareError as e:
+                    log.warning("kicker on %s: stop at shutdown failed: %s", self.kicker.port, e)
+            self.kicker.close()
+        self._opened = False
+        log.info("stopped: camera %s closed, kicker port %s closed", self.camera.source,
+                 self.kicker.port)
+        if errors:
+            raise HardwareError(f"camera {self.camera.source}: closing failed: {errors[0]}") \
+                from errors[0]
+
+    @property
+    def trial_active(self) -> bool:
+        return self._trial is not None
+
+    def _counters(self) -> dict[str, int]:
+        out = {f"CAMERA:{k}": v for k, v in self.stats.items() if k.startswith(("frames", "max"))}
+        out.update({f"ACTION:{k}": v for k, v in self.stats.items()
+                    if k in ("actions", "kicks", "trials")})
+        out.update({f"KICKER:{k}": v for k, v in self.kicker.stats.items()})
+        return out
+
+    # ------------------------------------------------------------------ frames
+
+    def _ground_camera(self, msg: camera_frame_t) -> GroundPlaneCamera:
+        c = self.config
+        if self._ground is None or self._ground_size != (msg.width, msg.height):
+            self._ground = GroundPlaneCamera.from_fov(
+                width=msg.width, height=msg.height, vfov_deg=c.camera_fov_deg,
+                height_m=c.camera_height_m, pitch_deg=c.camera_pitch_deg,
+                offset_m=c.camera_offset_m, fx_px=c.fx_px, fy_px=c.fy_px, cx_px=c.cx_px,
+                cy_px=c.cy_px)
+            self._ground_size = (msg.width, msg.height)
+        return self._ground
+
+    def pump(self, *, perceive: bool = False, publish: bool = True
+             ) -> tuple[camera_frame_t, Any] | None:
+        """Grab one frame (waiting at most two frame periods) and publish it.
+
+        Args:
+            perceive: run the perception on it and count it in :attr:`watch`.
+            publish: publish it on CAMERA now (False: the caller publishes it,
+                e.g. as part of a cached reply).
+
+        Returns:
+            ``(message, percept or None)``, or None if no frame came in time.
+
+        Raises:
+            HardwareError: no frame for ``grab_timeout_s``.
+        """
+        frame = self.camera.grab(2.0 / self.camera.frame_rate_hz)
+        now = self.node.clock()
+        if frame is None:
+            if self._last_frame_at is not None and \
+                    now - self._last_frame_at > self.config.grab_timeout_s:
+                raise HardwareError(f"camera {self.camera.source}: no frame for "
+                                    f"{now - self._last_frame_at:.1f} s")
+            self._service()
+            return None
+        self._last_frame_at = now
+        seq = self.sequencer.next(frame.camera_utime)
+        self.stats["frames"] += 1
+        self.stats["frames_lost"] = self.sequencer.lost
+        self.stats["max_frames_behind"] = max(self.stats["max_frames_behind"],
+                                              frame.frames_behind)
+        trial_id = self._trial.trial_id if self._trial is not None else -1
+        msg = frame_to_msg(frame, frame_seq=seq, trial_id=trial_id)
+        self.last_frame_seq = seq
+        if publish:
+            self.node.publish(CAMERA, msg)
+        percept = None
+        if perceive:
+            percept = self.perception.perceive(image_from_msg(msg))
+            self.watch.update(percept.found, percept.centroid if percept.found else None)
+        self._service()
+        return msg, percept
+
+    def _service(self) -> None:
+        """While a handler runs: heartbeats and stop requests (the spin loop is blocked)."""
+        if not self._busy:
+            return
+        period = self.node.heartbeat_period_s
+        if period and self.node.clock() - self._beat_at >= period:
+            self._beat_at = self.node.clock()
+            self.node.publish_heartbeat()
+        if self.node.stop_requested:
+            raise _Interrupted()
+
+    def _idle(self) -> None:
+        self.pump(perceive=True)
+
+    def _fresh_frame(self, *, perceive: bool = False) -> tuple[camera_frame_t, Any]:
+        """The next frame, held back for the caller to publish."""
+        while True:
+            grabbed = self.pump(perceive=perceive, publish=False)
+            if grabbed is not None:
+                return grabbed
+
+    def _floor_point(self, msg: camera_frame_t, centroid: tuple[float, float]
+                     ) -> tuple[float, float] | None:
+        return self._ground_camera(msg).pixel_to_ground(
+            centroid[0], centroid[1], plane_height_m=self.config.object_height_m)
+
+    # ------------------------------------------------------------------ messages
+
+    def _event(self, event: int, *, trial: _Trial | None = None, **fields: Any) -> trial_event_t:
+        msg = trial_event_t()
+        msg.seq = self._event_seq
+        self._event_seq += 1
+        msg.control_seq = -1
+        msg.event = event
+        msg.trial_id = trial.trial_id if trial is not None else -1
+        msg.trial_index = trial.trial_index if trial is not None else -1
+        msg.object_name = trial.object_name if trial is not None else ""
+        msg.phase = trial.phase if trial is not None else ""
+        msg.reason = trial_event_t.REASON_NONE
+        msg.first_frame_seq = -1
+        msg.last_frame_seq = -1
+        msg.detail = ""
+        for name, value in fields.items():
+            setattr(msg, name, value)
+        return msg
+
+    def _end_event(self, trial: _Trial) -> trial_event_t:
+        return self._event(trial_event_t.END, trial=trial, reason=trial.reason,
+                           kicks=trial.kicks, steps=trial.steps,
+                           last_frame_seq=trial.last_frame_seq)
+
+    def _refused(self, command: world_control_t, detail: str) -> trial_event_t:
+        log.warning("WORLD_CONTROL seq %d refused: %s", command.seq, detail)
+        return self._event(trial_event_t.REFUSED, trial=self._trial, detail=detail,
+                           phase=command.phase)
+
+    def _result(self, request: action_t, status: int, trial: _Trial | None) -> step_result_t:
+        msg = step_result_t()
+        msg.seq = request.seq
+        msg.trial_id = request.trial_id
+        msg.action = request.action
+        msg.status = status
+        msg.reward = 0.0
+        msg.displacement_m = 0.0
+        msg.object_lost = False
+        msg.kicks_in_trial = trial.kicks if trial is not None else 0
+        msg.steps_in_trial = trial.steps if trial is not None else 0
+        msg.trial_done = False
+        msg.done_reason = trial_event_t.REASON_NONE
+        msg.frame_seq = self.last_frame_seq
+        return msg
+
+    # ------------------------------------------------------------------ handlers
+
+    def _guarded(self, work: Callable[[], Any], what: str) -> Any:
+        """Run a handler's work with the loop's services on; hardware failures stop the driver."""
+        self._busy = True
+        self._beat_at = self.node.clock()
+        previous_state = self.node.state
+        self.node.state = "acting" if what == "action" else previous_state
+        try:
+            return work()
+        except _Interrupted:
+            log.warning("stop requested during %s: motors stopped, no reply sent", what)
+            self._stop_motors()
+            return None
+        except HardwareError as e:
+            log.error("%s failed: %s", what, e)
+            self.fatal = e
+            self._stop_motors()
+            self.node.stop()
+            return None
+        finally:
+            self._busy = False
+            if self.node.state == "acting":
+                self.node.state = "in_trial" if self._trial is not None else "idle"
+
+    def _stop_motors(self) -> None:
+        if self.kicker.is_open and self.kicker.firmware is not None:
+            try:
+                self.kicker.stop()
+            except HardwareError as e:
+                log.error("kicker on %s: stop failed: %s", self.kicker.port, e)
+
+    def _on_action(self, request: action_t) -> Any:
+        trial = self._trial
+        if trial is None:
+            return self._result(request, step_result_t.STATUS_NO_TRIAL, self._last_trial)
+        if request.trial_id != trial.trial_id:
+            return self._result(request, step_result_t.STATUS_WRONG_TRIAL, trial)
+        if not 0 <= request.action < action_t.N_ACTIONS:
+            return self._result(request, step_result_t.STATUS_BAD_ACTION, trial)
+        return self._guarded(lambda: self._perform(request, trial), "action")
+
+    def _locate(self, frames: int) -> tuple[tuple[float, float] | None, Any]:
+        """Look at up to ``frames`` frames for the object; its floor point (or None)."""
+        for _ in range(frames):
+            grabbed = self.pump(perceive=True)
+            if grabbed is not None and grabbed[1].found:
+                return self._floor_point(grabbed[0], grabbed[1].centroid), grabbed
+        return None, None
+
+    def _perform(self, request: action_t, trial: _Trial) -> list[tuple[str, Any]]:
+        c = self.config
+        self.stats["actions"] += 1
+        before, _ = self._locate(c.lost_frames)
+        move: BaseMove = IDENTITY
+        if request.action == action_t.KICK:
+            self.kicker.kick(c.kick_speed_pct, idle=self._idle)
+            trial.kicks += 1
+            self.stats["kicks"] += 1
+        else:
+            # CW seen from above is a negative angle (docs/hardware.md, robot frame)
+            angle = -c.circle_angle_deg if request.action == action_t.CIRCLE_CW \
+                else c.circle_angle_deg
+            self.kicker.circle(angle, c.working_distance_m, idle=self._idle)
+            move = circle_move(c.working_distance_m, angle)
+        # wait until the object is at rest or lost (section 3.2.3: reward from its displacement)
+        self.watch.restart()
+        deadline = self.node.clock() + c.settle_max_s
+        last_found = None
+        while True:
+            grabbed = self.pump(perceive=True)
+            if grabbed is not None and grabbed[1].found:
+                last_found = grabbed
+            if self.watch.lost or self.watch.settled or self.node.clock() >= deadline:
+                break
+        lost = self.watch.lost or last_found is None
+        after = None if lost else self._floor_point(last_found[0], last_found[1].centroid)
+        moved = displacement(before, after, move) if before is not None and after is not None \
+            else 0.0
+        if not lost and after is not None and c.approach_after_action:
+            self._approach(after)
+        final, _ = self._fresh_frame()
+        trial.steps += 1
+        trial.last_frame_seq = final.frame_seq
+        if lost:
+            trial.reason = trial_event_t.REASON_OBJECT_LOST
+        elif trial.kicks >= trial.max_kicks:
+            trial.reason = trial_event_t.REASON_KICKS_DONE
+        elif trial.steps >= trial.max_steps:
+            trial.reason = trial_event_t.REASON_STEP_LIMIT
+        result = self._result(request, step_result_t.STATUS_OK, trial)
+        result.reward = c.reward_scale * moved
+        result.displacement_m = moved
+        result.object_lost = lost
+        result.frame_seq = final.frame_seq
+        replies: list[tuple[str, Any]] = [(CAMERA, final), (STEP_RESULT, result)]
+        if trial.reason != trial_event_t.REASON_NONE:
+            result.trial_done = True
+            result.done_reason = trial.reason
+            replies.append((TRIAL_EVENT, self._end_event(trial)))
+            self._finish(trial)
+        log.info("trial %d step %d: action %d, displacement %.3f m%s", trial.trial_id,
+                 trial.steps, request.action, moved, ", object lost" if lost else "")
+        return replies
+
+    def _approach(self, target: tuple[float, float]) -> None:
+        move = approach_move(target, self.config.working_distance_m)
+        if math.hypot(move.x_m, move.y_m) <= self.config.approach_tolerance_m \
+                and abs(move.yaw_deg) <= APPROACH_TOLERANCE_DEG:
+            return
+        self.kicker.move(move.x_m, move.y_m, move.yaw_deg, idle=self._idle)
+
+    def _finish(self, trial: _Trial) -> None:
+        self._last_trial = trial
+        self._trial = None
+        self.node.state = "idle"
+
+    def _on_control(self, command: world_control_t) -> Any:
+        kind = command.command
+        if kind == world_control_t.START_TRIAL:
+            if self._trial is not None:
+                return self._refused(command, f"trial {self._trial.trial_id} is active; "
+                                              f"END_TRIAL it first")
+            if not command.object_name:
+                return self._refused(command, "START_TRIAL needs an object_name")
+            return self._guarded(lambda: self._start(command), "START_TRIAL")
+        if kind == world_control_t.PRESENT:
+            if not command.object_name:
+                return self._refused(command, "PRESENT needs an object_name")
+            return self._guarded(lambda: self._present(command), "PRESENT")
+        if kind == world_control_t.END_TRIAL:
+            trial = self._trial
+            if trial is None:
+                last = self._last_trial
+                if last is None:
+                    return self._event(trial_event_t.END, phase=command.phase)
+                return self._end_event(last)
+            if command.trial_id not in (-1, trial.trial_id):
+                return self._refused(command, f"trial {trial.trial_id} is active, not "
+                                              f"{command.trial_id}")
+            trial.reason = trial_event_t.REASON_ABORTED
+            trial.last_frame_seq = self.last_frame_seq
+            self._finish(trial)
+            return self._end_event(trial)
+        if kind == world_control_t.RESET:
+            self._trial = None
+            self._last_trial = None
+            self.action_replier.clear()
+            self.control_replier.clear()  # this RESET's own answer is cached after we return
+            self._stop_motors()
+            self.node.state = "idle"
+            return self._event(trial_event_t.RESET_DONE, phase=command.phase)
+        if kind == world_control_t.SHUTDOWN:
+            self._trial = None
+            self._shutdown = True
+            self.node.state = "stopping"
+            return self._event(trial_event_t.SHUTTING_DOWN, phase=command.phase)
+        return self._refused(command, f"unknown command {kind}")
+
+    def _wait_for_object(self, command: world_control_t) -> tuple[camera_frame_t, Any] | None:
+        """Frames until the perception finds an object (held back), or None after start_wait_s."""
+        deadline = self.node.clock() + self.config.start_wait_s
+        while True:
+            msg, percept = self._fresh_frame(perceive=True)
+            if percept.found:
+                return msg, percept
+            self.node.publish(CAMERA, msg)
+            if self.node.clock() >= deadline:
+                return None
+
+    def _start(self, command: world_control_t) -> list[tuple[str, Any]] | trial_event_t:
+        self.watch.restart()
+        found = self._wait_for_object(command)
+        if found is None:
+            return self._refused(command, f"no object in view within "
+                                          f"{self.config.start_wait_s:g} s: place "
+                                          f"{command.object_name!r} in front of the robot")
+        first, _ = found
+        c = self.config
+        trial = _Trial(trial_id=int(command.trial_id), trial_index=int(command.trial_index),
+                       object_name=command.object_name, phase=command.phase,
+                       max_kicks=command.max_kicks or c.max_kicks,
+                       max_steps=command.max_steps or c.max_steps,
+                       last_frame_seq=first.frame_seq)
+        first.trial_id = trial.trial_id
+        self._trial = trial
+        self.stats["trials"] += 1
+        self.node.state = "in_trial"
+        log.info("trial %d (%s, index %d) started at frame %d", trial.trial_id,
+                 trial.object_name, trial.trial_index, first.frame_seq)
+        return [(CAMERA, first),
+                (TRIAL_EVENT, self._event(trial_event_t.START, trial=trial,
+                                          first_frame_seq=first.frame_seq))]
+
+    def _present(self, command: world_control_t) -> list[tuple[str, Any]] | trial_event_t:
+        # as in the PyBullet world, presenting abandons a running trial
+        if self._trial is not None:
+            log.info("PRESENT abandons trial %d", self._trial.trial_id)
+            self._trial.reason = trial_event_t.REASON_ABORTED
+            self._trial.last_frame_seq = self.last_frame_seq
+            self._finish(self._trial)
+        found = self._wait_for_object(command)
+        if found is None:
+            return self._refused(command, f"no object in view within "
+                                          f"{self.config.start_wait_s:g} s: show "
+                                          f"{command.object_name!r} to the camera")
+        shown, _ = found
+        event = self._event(trial_event_t.PRESENTED, object_name=command.object_name,
+                            phase=command.phase, first_frame_seq=shown.frame_seq)
+        return [(CAMERA, shown), (TRIAL_EVENT, event)]
+
+
+# ---------------------------------------------------------------------- command line
+
+def _build_perception(config: Any) -> Any:
+    from lexlcm import plugins
+
+    section = config.data["learner"]["perception"]
+    return plugins.build("perception", section, key_path="learner.perception",
+                         source=config.origin("learner.perception"))
+
+
+def main(args: Any) -> int:
+    """``lexlcm driver [CONFIG] [--camera SRC] [--kicker PORT]``.
+
+    Returns:
+        0 after a clean stop (SIGINT, SIGTERM or SHUTDOWN).
+
+    Raises:
+        HardwareError: a device is missing or failed (one line on the command line).
+        ConfigError: a bad config value.
+    """
+    from lexlcm.config import load_from_args
+
+    if not logging.getLogger().handlers:
+        logging.basicConfig(level=logging.INFO,
+                            format="%(asctime)s hardware_driver %(levelname)s %(message)s")
+    config = load_from_args(args)
+    driver_config = DriverConfig.from_dict(config.data["driver"])
+    changes = {}
+    if getattr(args, "camera", None):
+        changes["camera"] = args.camera
+    if getattr(args, "kicker", None):
+        changes["kicker_port"] = args.kicker
+    if changes:
+        driver_config = driver_config.replace(**changes)
+    perception = _build_perception(config)
+    lcm_section = config.data["lcm"]
+
+    emulator = None
+    port = driver_config.kicker_port
+    if port == "emulator":
+        from hardware_driver.emulator import KickerEmulator
+
+        emulator = KickerEmulator(motion_s=driver_config.emulator_motion_s)
+        port = emulator.start()
+        log.info("kicker: firmware emulator on %s", port)
+    node = None
+    driver = None
+    try:
+        kicker = KickerLink(port, baud=driver_config.kicker_baud,
+                            ack_timeout_s=driver_config.kicker_ack_timeout_s,
+                            retries=driver_config.kicker_retries,
+                            motion_timeout_s=driver_config.kicker_motion_timeout_s)
+        camera = open_camera(driver_config.camera, driver_config)
+        node = Node(NODE_NAME, url=lcm_section["url"], prefix=lcm_section["prefix"],
+                    heartbeat_period_s=lcm_section["heartbeat_period_s"])
+        node.state = "starting"
+        node.install_signal_handlers()
+        driver = Driver(node, camera, kicker, driver_config, perception)
+        driver.open()
+        driver.run()
+    finally:
+        try:
+            if driver is not None:
+                driver.close()
+        finally:
+            if node is not None:
+                node.close()
+            if emulator is not None:
+                emulator.stop()
+    return 0

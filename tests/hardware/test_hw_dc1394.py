@@ -1,0 +1,211 @@
+"""The libdc1394 binding: struct layout, a missing library, zero cameras, frame copying.
+
+Only :func:`test_capture_from_a_real_camera` needs a FireFly2 on the bus; it is
+skipped (with the reason) on machines without one, such as CI. The tests that
+need the library itself (``libdc1394-25``, a system package) are skipped only
+when it is not installed.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware_driver import dc1394
+from hardware_driver.camera import open_camera
+from hardware_driver.config import DriverConfig
+from lexlcm.errors import HardwareError
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def _library_present() -> bool:
+    try:
+        dc1394.load_library()
+    except HardwareError:
+        return False
+    return True
+
+
+LIBRARY_PRESENT = _library_present()
+needs_library = pytest.mark.skipif(
+    not LIBRARY_PRESENT, reason="libdc1394-25 is not installed (system dependency: "
+                                "apt-get install libdc1394-25)")
+
+#: offsetof() of every dc1394video_frame_t field, printed by a C program compiled against
+#: libdc1394 2.2.6's <dc1394/dc1394.h> on x86-64 (sizeof 120).
+FRAME_OFFSETS = {
+    "image": 0, "size": 8, "position": 16, "color_coding": 24, "color_filter": 28,
+    "yuv_byte_order": 32, "data_depth": 36, "stride": 40, "video_mode": 44, "total_bytes": 48,
+    "image_bytes": 56, "padding_bytes": 60, "packet_size": 64, "packets_per_frame": 68,
+    "timestamp": 72, "frames_behind": 80, "camera": 88, "id": 96, "allocated_image_bytes": 104,
+    "little_endian": 112, "data_in_padding": 116,
+}
+
+
+def test_video_frame_layout_matches_the_header():
+    assert {name: getattr(dc1394.VideoFrame, name).offset for name in FRAME_OFFSETS} \
+        == FRAME_OFFSETS
+    assert ctypes.sizeof(dc1394.VideoFrame) == 120
+
+
+def test_camera_list_and_camera_layouts_match_the_header():
+    # same C program: camera_list num 0, ids 8 (size 16); camera_id unit 0, guid 8 (size 16);
+    # dc1394camera_t vendor 144, model 152 (size 200)
+    assert (dc1394.CameraList.num.offset, dc1394.CameraList.ids.offset) == (0, 8)
+    assert ctypes.sizeof(dc1394.CameraList) == 16
+    assert (dc1394.CameraId.unit.offset, dc1394.CameraId.guid.offset) == (0, 8)
+    assert ctypes.sizeof(dc1394.CameraId) == 16
+    assert (dc1394.CameraStruct.vendor.offset, dc1394.CameraStruct.model.offset) == (144, 152)
+    assert ctypes.sizeof(dc1394.CameraStruct) == 200
+
+
+HEADER = Path("/usr/include/dc1394/dc1394.h")
+
+
+@pytest.mark.skipif(shutil.which("cc") is None or not HEADER.exists(),
+                    reason="needs a C compiler and libdc1394-dev's headers")
+def test_layout_against_offsetof_compiled_now(tmp_path):
+    """Regression guard: a libdc1394 upgrade that moves a field fails here, not on the robot."""
+    fields = "".join(f'printf("{n} %zu\\n", offsetof(dc1394video_frame_t, {n}));'
+                     for n in FRAME_OFFSETS)
+    source = tmp_path / "offsets.c"
+    source.write_text("#include <stdio.h>\n#include <stddef.h>\n#include <dc1394/dc1394.h>\n"
+                      f"int main(void){{{fields} printf(\"sizeof %zu\\n\", "
+                      "sizeof(dc1394video_frame_t)); return 0;}\n")
+    binary = tmp_path / "offsets"
+    subprocess.run(["cc", str(source), "-o", str(binary)], check=True, capture_output=True)
+    out = subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
+    measured = dict(line.split() for line in out.splitlines())
+    assert {k: int(v) for k, v in measured.items()} == {**FRAME_OFFSETS, "sizeof": 120}
+
+
+def test_missing_library_is_one_clear_line():
+    camera = dc1394.FireFly2Camera(library_names=("libdc1394-not-here.so.99",))
+    with pytest.raises(HardwareError) as info:
+        camera.open()
+    message = str(info.value)
+    assert message.startswith("libdc1394 is not installed")
+    assert "libdc1394-25" in message
+    assert "\n" not in message
+
+
+def test_a_library_without_the_functions_is_refused():
+    with pytest.raises(HardwareError, match="lacks a libdc1394 v2 function"):
+        dc1394.load_library(("libm.so.6",))
+
+
+@needs_library
+def test_enumeration_returns_guid_unit_pairs():
+    cameras = dc1394.enumerate_cameras()
+    assert isinstance(cameras, list)
+    assert all(isinstance(g, int) and isinstance(u, int) for g, u in cameras)
+
+
+@needs_library
+def test_no_camera_on_the_bus_is_one_clear_line():
+    if dc1394.enumerate_cameras():
+        pytest.skip("an IEEE 1394 camera is attached; this test is for a bus without one")
+    camera = dc1394.FireFly2Camera()
+    with pytest.raises(HardwareError) as info:
+        camera.open()
+    message = str(info.value)
+    assert "libdc1394 found no IEEE 1394 camera" in message
+    assert message.startswith("camera firefly2:")
+    assert "\n" not in message
+    camera.close()  # after a failed open: must not raise
+
+
+@pytest.mark.skipif(not LIBRARY_PRESENT or not dc1394.enumerate_cameras(),
+                    reason="needs a FireFly2 (any IIDC camera) on the IEEE 1394 bus")
+def test_capture_from_a_real_camera():
+    with dc1394.FireFly2Camera() as camera:
+        frames = [camera.grab(1.0) for _ in range(5)]
+    assert all(f is not None for f in frames)
+    assert frames[0].pixels.shape == (240, 320, 2)
+    assert frames[0].encoding == "uyvy"
+    stamps = [f.camera_utime for f in frames]
+    assert stamps == sorted(stamps)
+
+
+def test_open_camera_builds_a_firefly2_with_the_configured_mode():
+    camera = open_camera("firefly2:00b09d0100a1b2c3",
+                         DriverConfig(video_mode="640x480_rgb8", frame_rate_hz=15.0))
+    assert isinstance(camera, dc1394.FireFly2Camera)
+    assert camera.guid == 0x00B09D0100A1B2C3
+    assert (camera.mode_id, camera.width, camera.height, camera.encoding) == (68, 640, 480, "rgb8")
+    assert camera.frame_rate_hz == 15.0
+
+
+def test_open_camera_refuses_a_bad_guid():
+    with pytest.raises(HardwareError, match="hex GUID"):
+        open_camera("firefly2:not-hex", DriverConfig())
+
+
+def _fake_frame(pixels: bytes, *, width: int, height: int, stride: int, byte_order: int):
+    buffer = (ctypes.c_ubyte * len(pixels)).from_buffer_copy(pixels)
+    frame = dc1394.VideoFrame()
+    frame.image = ctypes.cast(buffer, ctypes.POINTER(ctypes.c_ubyte))
+    frame.size[0], frame.size[1] = width, height
+    frame.stride = stride
+    frame.yuv_byte_order = byte_order
+    frame.timestamp = 1_700_000_000_123_456
+    frame.frames_behind = 2
+    frame.id = 5
+    return frame, buffer
+
+
+def test_frames_are_copied_without_row_padding():
+    # 2x2 uyvy (4 bytes a row) in rows padded to a stride of 6 bytes
+    raw = bytes([1, 2, 3, 4, 99, 99,
+                 5, 6, 7, 8, 99, 99])
+    frame, _keep = _fake_frame(raw, width=2, height=2, stride=6,
+                               byte_order=dc1394.DC1394_BYTE_ORDER_UYVY)
+    copied = dc1394.FireFly2Camera()._copy(frame)
+    assert copied.pixels.tolist() == [[[1, 2], [3, 4]], [[5, 6], [7, 8]]]
+    assert (copied.camera_utime, copied.frame_id, copied.frames_behind) == \
+        (1_700_000_000_123_456, 5, 2)
+    assert copied.encoding == "uyvy"
+
+
+def test_yuyv_frames_are_reordered_to_uyvy():
+    # Y0 U Y1 V = 10 20 30 40 becomes U Y0 V Y1 = 20 10 40 30
+    frame, _keep = _fake_frame(bytes([10, 20, 30, 40]), width=2, height=1, stride=4,
+                               byte_order=dc1394.DC1394_BYTE_ORDER_YUYV)
+    copied = dc1394.FireFly2Camera()._copy(frame)
+    assert copied.pixels.reshape(-1).tolist() == [20, 10, 40, 30]
+
+
+def test_a_frame_smaller_than_the_mode_is_refused():
+    frame, _keep = _fake_frame(bytes(4), width=2, height=1, stride=2,
+                               byte_order=dc1394.DC1394_BYTE_ORDER_UYVY)
+    with pytest.raises(HardwareError, match="does not fit mode"):
+        dc1394.FireFly2Camera()._copy(frame)
+
+
+@pytest.mark.parametrize("kwargs", [dict(video_mode="1024x768_mono8"), dict(frame_rate_hz=25.0),
+                                    dict(iso_speed_mbps=300)],
+                         ids=["mode", "rate", "iso-speed"])
+def test_bad_firefly2_settings_are_refused(kwargs):
+    with pytest.raises(ValueError):
+        dc1394.FireFly2Camera(**kwargs)
+
+
+def test_uyvy_frames_decode_through_the_learners_conversion():
+    """What the FireFly2 sends is what lexlcm.conversions.image_from_msg turns into RGB."""
+    from hardware_driver.camera import Frame, frame_to_msg
+    from lexlcm.conversions import image_from_msg
+
+    # U=128, V=128 (no colour) with Y0 = Y1 = 200: a light grey pixel pair
+    pixels = np.array([[[128, 200], [128, 200]]], np.uint8)
+    msg = frame_to_msg(Frame(pixels, "uyvy", camera_utime=7, frame_id=0), frame_seq=3)
+    assert (msg.encoding, msg.width, msg.height, msg.stride, msg.size) == ("uyvy", 2, 1, 4, 4)
+    rgb = image_from_msg(msg)
+    assert rgb.shape == (1, 2, 3)
+    # BT.601: R = G = B = 1.164 (Y - 16) = 214 for Y = 200 and neutral chroma
+    assert np.all(np.abs(rgb.astype(int) - 214) <= 2)
