@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import shutil
+import os
+import signal
 import subprocess
 import time
 
@@ -54,14 +56,20 @@ def test_real_lcm_spy_finds_our_types_under_xvfb(tmp_path, children):
     children.append(publisher)
     env = child_env()
     env["CLASSPATH"] = str(jar)
+    # xvfb-run does not pass SIGTERM on to its Java child: stop the whole group.
     spy = subprocess.Popen([XVFB, "-a", str(VENV_BIN / "lcm-spy"), f"--lcm-url={url}"],
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+                           start_new_session=True)
     try:
         publisher.go()
         publisher.result()
         time.sleep(1.0)
     finally:
-        spy.terminate()
-        out, _ = spy.communicate(timeout=30)
+        os.killpg(spy.pid, signal.SIGTERM)
+        try:
+            out, _ = spy.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(spy.pid, signal.SIGKILL)
+            out, _ = spy.communicate(timeout=30)
     assert "Found 10 LCM types" in out
     assert "HeadlessException" not in out
