@@ -32,6 +32,13 @@ LCM_PARAMS: dict[str, Param] = {
                                low=0.01),
     "request_retries": Param(int, 5, "retries of a lockstep request (same seq) before giving up",
                              low=0),
+    "peer_wait_s": Param(float, 60.0, "how long a node waits out a peer that stopped answering "
+                         "(heartbeat lost, restarting) before giving up", low=0.1),
+    "drop_fraction": Param(float, 0.0, "fault injection: every node loses this fraction of the "
+                           "payloads it publishes (seeded; 0 = none)", low=0.0, high=0.5),
+    "drop_seed": Param(int, 0, "seed of the payload losses of drop_fraction", low=0),
+    "drop_channels": Param(str, None, "regular expression of the channels (without prefix) "
+                           "drop_fraction applies to; null = all", nullable=True),
 }
 
 #: learner section key -> plugin kind
@@ -49,6 +56,11 @@ LEARNER_PARAMS: dict[str, Param] = {
     "checkpoint": Param(bool, True, "write a checkpoint after every trial (lexlcm run --resume)"),
     "max_steps_per_trial": Param(int, 20, "the learner ends its side of a trial after this many steps",
                                  low=1),
+    "familiar_response": Param(float, 0.5,
+                               "the behaviour categoriser's choice is passed to the behaviour "
+                               "learner at a trial's start only when the object looks familiar: "
+                               "some unit of that category responds (eq. 8) at least this much",
+                               low=0.0, high=1.0),
 }
 
 EXPERIMENT_PARAMS: dict[str, Param] = {
@@ -151,7 +163,35 @@ def validate_config(config) -> dict[str, Any]:
         else:
             params = spec if isinstance(spec, dict) else _external_spec(spec)
             out[name] = _validate_section(params, raw or {}, name, source_of)
+    _check_object_references(out, source_of)
     return out
+
+
+def _check_object_references(data: dict[str, Any], source_of) -> None:
+    """The object file must load, and the experiment may name only objects it defines.
+
+    Checked here (not only when the world starts) so that ``lexlcm config check``
+    and ``lexlcm run`` refuse a missing or broken object file before any process starts.
+    """
+    from bullet_world.object_set import load_objects  # YAML only, no simulator
+
+    path = data["world"].get("objects")
+    try:
+        objects = load_objects(path)
+    except ConfigError as e:
+        if path is None:
+            raise
+        raise ConfigError(str(e), source=source_of("world.objects"),
+                          key_path="world.objects") from e
+    names = set(objects.names)
+    for key in ("training_objects", "new_objects"):
+        for i, name in enumerate(data["experiment"][key]):
+            if name not in names:
+                raise ConfigError(f"unknown object {name!r}{plugins.suggest(name, objects.names)} "
+                                  f"(the object set {objects.source} has: "
+                                  f"{', '.join(objects.names)})",
+                                  source=source_of(f"experiment.{key}"),
+                                  key_path=f"experiment.{key}[{i}]")
 
 
 def _validate_section(params: dict[str, Param], raw: Any, key_path: str, source_of) -> dict:

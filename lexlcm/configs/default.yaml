@@ -9,12 +9,18 @@ lcm:
 
 learner:
   perception: {type: green_carpet}
+  # the photometric module choice at a trial's start is trusted when a unit of that
+  # behaviour category responds at least this much (eq. 8; 0.1 = chi-square 0.32 at sigma 0.15)
+  familiar_response: 0.1
   features: {type: uv_histogram, bins: 16}
   # Table 1: gamma 0.3, DQ_threshold 1.0
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0}
-  # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks)
-  behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5}
-  label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5}
+  # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
+  # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
+  # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
+  # docs/categorization.md).
+  behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15}
+  label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15}
   # Table 1: delta_inc 0.1, delta_dec 0.1
   association: {type: hebbian, delta_inc: 0.1, delta_dec: 0.1}
   # Table 1: W_limit 0.0

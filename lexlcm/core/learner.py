@@ -53,6 +53,9 @@ N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
 ACTION_NAMES = ("kick", "circle_cw", "circle_ccw")
 
 CHECKPOINT_FORMAT = 1
+#: The file names of the last checkpoint and of the one before it (see :func:`save_tree`).
+CURRENT = "state.json"
+PREVIOUS = "previous.json"
 
 
 @dataclass
@@ -118,6 +121,7 @@ class Learner:
         self.policy = plugins.build("label_policy", config["label_policy"],
                                     key_path="learner.label_policy")
         self.max_steps_per_trial = int(config.get("max_steps_per_trial", 20))
+        self.familiar_response = float(config.get("familiar_response", 0.5))
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
@@ -147,7 +151,13 @@ class Learner:
         if percept.found:
             self._capture(percept.features)
             choice = self.behavior_net.classify(percept.features)
-            if choice is not None and choice[0] < self.behavior.n_modules:
+            # Section 2.3.1: before any transition the module is chosen photometrically.
+            # Only a familiar-looking object is trusted to its category: the behaviour
+            # learner gives the suggested module the benefit of the doubt, which must
+            # not let an unfamiliar object join the least unlike module.
+            if choice is not None and choice[0] < self.behavior.n_modules and \
+                    self.behavior_net.familiarity(percept.features, choice[0]) \
+                    >= self.familiar_response:
                 self._suggested = int(choice[0])
         self._state = percept.state
         self.behavior.begin_trial(self._suggested)
@@ -319,13 +329,27 @@ class Learner:
         self.last_summary = None if d["last_summary"] is None else TrialSummary(**d["last_summary"])
 
     def save(self, directory: str | Path) -> Path:
-        """Write a checkpoint atomically (write, flush, fsync, rename) into ``directory``."""
+        """Write a checkpoint atomically (write, flush, fsync, rename) into ``directory``.
+
+        The checkpoint it replaces is kept as ``previous.json`` if it was good
+        (see :func:`save_tree`).
+        """
         return save_tree(self.state_dict(), Path(directory))
 
     @classmethod
-    def load(cls, directory: str | Path) -> "Learner":
-        """A learner that behaves exactly as the one saved in ``directory``."""
-        d = load_tree(Path(directory))
+    def load(cls, directory: str | Path, *, name: str = CURRENT) -> "Learner":
+        """A learner that behaves exactly as the one saved in ``directory``.
+
+        Args:
+            directory: the checkpoint directory.
+            name: ``state.json`` (the last checkpoint) or ``previous.json`` (the one before).
+
+        Raises:
+            CheckpointError: the checkpoint is missing, truncated or corrupted (it is
+                refused, never repaired; the message says whether a good previous
+                checkpoint is there).
+        """
+        d = load_tree(Path(directory), name=name)
         learner = cls(d["config"], d["seed"])
         learner.load_state_dict(d)
         return learner
@@ -333,9 +357,10 @@ class Learner:
 
 # ---------------------------------------------------------------- checkpoint I/O
 # A checkpoint is two files: ``state.json`` (the tree, with every numpy array
-# replaced by {"__array__": key}) and ``arrays.npz`` (the arrays). No pickle:
+# replaced by {"__array__": key}) and ``arrays-<sha>.npz`` (the arrays). No pickle:
 # arrays are loaded with allow_pickle=False; object arrays cannot be saved.
-# ``state.json`` carries the SHA-256 of ``arrays.npz`` so a torn pair is refused.
+# ``state.json`` carries the SHA-256 of its arrays file so a torn pair is refused.
+# ``previous.json`` (and its arrays file) is the checkpoint before the last one.
 
 def _split(tree: Any, arrays: dict[str, np.ndarray], path: str) -> Any:
     if isinstance(tree, np.ndarray):
@@ -373,7 +398,13 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def save_tree(tree: dict[str, Any], directory: Path) -> Path:
-    """Save a state tree as ``state.json`` + ``arrays.npz``, atomically."""
+    """Save a state tree as ``state.json`` + ``arrays-<sha>.npz``, atomically.
+
+    The checkpoint being replaced becomes ``previous.json`` (its arrays file is
+    kept) when it verifies; a damaged one is never rotated in, so the previous
+    good checkpoint survives a corrupted current one. At any moment a crash
+    leaves ``state.json`` naming a complete, checksummed arrays file.
+    """
     import hashlib
     import io
 
@@ -384,36 +415,103 @@ def save_tree(tree: dict[str, Any], directory: Path) -> Path:
     np.savez(buf, **arrays)
     blob = buf.getvalue()
     digest = hashlib.sha256(blob).hexdigest()
-    # The arrays go first under a name tied to their digest; state.json, renamed
+    # The arrays go first under a name tied to the whole checkpoint (two generations
+    # never share a file: damage to one leaves the other whole); state.json, renamed
     # last, is what makes the new checkpoint current.
-    _atomic_write(directory / f"arrays-{digest[:16]}.npz", blob)
-    meta = {"arrays": f"arrays-{digest[:16]}.npz", "sha256": digest, "tree": skeleton}
-    _atomic_write(directory / "state.json", json.dumps(meta).encode())
-    for old in directory.glob("arrays-*.npz"):
-        if old.name != meta["arrays"]:
-            old.unlink(missing_ok=True)
-    return directory / "state.json"
+    name = hashlib.sha256(blob + json.dumps(skeleton).encode()).hexdigest()[:16]
+    _atomic_write(directory / f"arrays-{name}.npz", blob)
+    meta = {"arrays": f"arrays-{name}.npz", "sha256": digest, "tree": skeleton}
+    text = json.dumps(meta).encode()
+    current = directory / CURRENT
+    if current.exists():
+        try:
+            _verified_meta(directory, CURRENT)
+            old = current.read_bytes()
+        except CheckpointError:
+            old = None  # keep the previous good one instead of a damaged one
+        if old is not None and old != text:
+            _atomic_write(directory / PREVIOUS, old)
+    _atomic_write(current, text)
+    keep = {meta["arrays"]}
+    try:
+        keep.add(json.loads((directory / PREVIOUS).read_text())["arrays"])
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    for stale in directory.glob("arrays-*.npz"):
+        if stale.name not in keep:
+            stale.unlink(missing_ok=True)
+    for tmp in directory.glob(".*.tmp*"):
+        tmp.unlink(missing_ok=True)  # left by a writer killed mid-write
+    return current
 
 
-def load_tree(directory: Path) -> dict[str, Any]:
-    """Load a state tree saved by :func:`save_tree`; CheckpointError if it is damaged."""
+def _verified_meta(directory: Path, name: str) -> dict[str, Any]:
+    """The parsed ``name`` of a checkpoint whose arrays file matches its checksum."""
     import hashlib
-    import io
 
-    state = directory / "state.json"
+    state = directory / name
     try:
         meta = json.loads(state.read_text())
-        blob = (directory / meta["arrays"]).read_bytes()
+        arrays_name = meta["arrays"]
+        if not isinstance(arrays_name, str) or "/" in arrays_name or "\\" in arrays_name:
+            raise TypeError(f"bad arrays file name {arrays_name!r}")
+        blob = (directory / arrays_name).read_bytes()
     except FileNotFoundError as e:
-        raise CheckpointError(f"{directory}: no checkpoint ({e.filename} missing)") from e
+        raise CheckpointError(f"{state}: incomplete checkpoint "
+                              f"({e.filename} missing)") from e
     except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as e:
-        raise CheckpointError(f"{state}: corrupted checkpoint ({e})") from e
+        raise CheckpointError(f"{state}: corrupted or truncated checkpoint "
+                              f"({type(e).__name__}: {e})") from e
     if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
-        raise CheckpointError(f"{directory / meta['arrays']}: checksum mismatch "
+        raise CheckpointError(f"{directory / arrays_name}: checksum mismatch "
                               "(truncated or corrupted checkpoint)")
+    meta["_blob"] = blob
+    return meta
+
+
+def describe_checkpoint(directory: Path, name: str = CURRENT) -> str | None:
+    """``"after 12 trials and 3 labels"`` for a good checkpoint, None if it is damaged or absent."""
     try:
-        with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
-            arrays = {k: npz[k] for k in npz.files}
-    except Exception as e:  # a damaged npz raises many kinds of errors
-        raise CheckpointError(f"{directory / meta['arrays']}: unreadable arrays ({e})") from e
-    return _join(meta["tree"], arrays)
+        tree = load_tree(directory, name=name, _hint=False)
+    except CheckpointError:
+        return None
+    return f"after {tree.get('trials_done')} trials and {tree.get('labels_given')} labels"
+
+
+def load_tree(directory: Path, *, name: str = CURRENT, _hint: bool = True) -> dict[str, Any]:
+    """Load a state tree saved by :func:`save_tree`.
+
+    Args:
+        directory: the checkpoint directory.
+        name: ``state.json`` (default) or ``previous.json``.
+
+    Raises:
+        CheckpointError: missing, truncated or corrupted; the message names the
+            file and says whether the previous checkpoint is good, and how to use it.
+    """
+    import io
+
+    state = directory / name
+    if not state.exists():
+        raise CheckpointError(f"{directory}: no checkpoint ({state} missing)")
+    try:
+        meta = _verified_meta(directory, name)
+        try:
+            with np.load(io.BytesIO(meta["_blob"]), allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except Exception as e:  # a damaged npz raises many kinds of errors
+            raise CheckpointError(f"{directory / meta['arrays']}: unreadable arrays "
+                                  f"({e})") from e
+        try:
+            return _join(meta["tree"], arrays)
+        except (KeyError, TypeError, AttributeError) as e:
+            raise CheckpointError(f"{state}: inconsistent checkpoint (array {e} "
+                                  "missing)") from e
+    except CheckpointError as e:
+        if not _hint or name != CURRENT:
+            raise
+        previous = describe_checkpoint(directory, PREVIOUS)
+        hint = ("; no good previous checkpoint" if previous is None else
+                f"; refused; the previous good checkpoint ({previous}) is kept in "
+                f"{directory / PREVIOUS}: to continue from it, rename it to {CURRENT}")
+        raise CheckpointError(f"{e}{hint}") from e
