@@ -35,13 +35,18 @@ ROBOT_COLOR = (0.10, 0.42, 0.16)
 # Robot geometry, robot frame (x forward, y left, z up), metres.
 BASE_HALF = (0.15, 0.15, 0.04)
 BASE_Z = 0.05               # base centre height: the base floats 1 cm above the floor
-ARM_LENGTH = 0.125
+ARM_LENGTH = 0.085          # = ARM_PIVOT_Y: the tips meet on the centre line at rest
 ARM_HALF_THICKNESS = 0.01
 ARM_HALF_HEIGHT = 0.03
 ARM_Z = 0.055               # arm centre height: the objects' centres are 0.05-0.075 high
 ARM_PIVOT_X = BASE_HALF[0] + ARM_HALF_THICKNESS + 0.003
 ARM_PIVOT_Y = 0.085
 ARM_MASS = 0.15
+ARM_FRICTION = 0.5
+FINGER_RADIUS = 0.012       # the striking finger at each arm's tip (a vertical cylinder)
+#: Lateral friction of a car's tyres (rubber; the body keeps the spec's friction): a
+#: kick's sideways component skids against it, its along-axis component rolls.
+WHEEL_FRICTION = 1.2
 
 
 # --------------------------------------------------------------------------- quaternions
@@ -259,7 +264,8 @@ def build_object(spec: ObjectSpec, x: float, y: float, yaw: float, *, client: in
         p.changeVisualShape(body, -1, shapeIndex=i, rgbaColor=[*color, 1.0],
                             specularColor=_NO_SPECULAR, physicsClientId=client)
     for link in (-1, *wheel_joints):
-        p.changeDynamics(body, link, lateralFriction=spec.friction, rollingFriction=0.0,
+        friction = spec.friction if link < 0 or WHEEL_FRICTION is None else WHEEL_FRICTION
+        p.changeDynamics(body, link, lateralFriction=friction, rollingFriction=0.0,
                          spinningFriction=spec.spinning_friction, restitution=0.0,
                          physicsClientId=client)
     return ObjectBody(body=body, spec=spec, local_axis=local_axis, wheel_joints=wheel_joints)
@@ -291,7 +297,8 @@ def build_robot(config: WorldConfig, x: float, y: float, yaw: float, *, floor: i
     instead of passing through it. It does not touch the floor (omni-wheels
     are not simulated; the constraint carries its weight). Each arm is a link on
     a vertical revolute joint at a front corner; at rest it lies along the
-    front face pointing inwards, and a kick swings it forward (Fig. 7c).
+    front face pointing inwards, its tip (a striking finger) on the centre line, and a
+    kick swings it forward (Fig. 7c).
     """
     base_collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=list(BASE_HALF),
                                             physicsClientId=client)
@@ -304,12 +311,17 @@ def build_robot(config: WorldConfig, x: float, y: float, yaw: float, *, floor: i
                                  color=ROBOT_COLOR))
     base_visual, colors = _visual_array(visual_parts, client=client)
     arm_half = [ARM_HALF_THICKNESS, ARM_LENGTH / 2, ARM_HALF_HEIGHT]
-    # the arm box starts at the pivot and runs inwards: -y for the left arm, +y for the right
-    left_collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=arm_half,
-                                            collisionFramePosition=[0, -ARM_LENGTH / 2, 0],
+    # Only the finger at each arm's tip touches objects: the two fingers meet on the
+    # centre line at rest and strike the object there together, through its centre, so
+    # the strike spins it little (a long arm's side or a lone tip hitting a corner first
+    # turned elongated objects by 30-90 deg and made the outcome erratic).
+    left_collision = p.createCollisionShape(p.GEOM_CYLINDER, radius=FINGER_RADIUS,
+                                            height=2 * ARM_HALF_HEIGHT,
+                                            collisionFramePosition=[0, -ARM_LENGTH, 0],
                                             physicsClientId=client)
-    right_collision = p.createCollisionShape(p.GEOM_BOX, halfExtents=arm_half,
-                                             collisionFramePosition=[0, ARM_LENGTH / 2, 0],
+    right_collision = p.createCollisionShape(p.GEOM_CYLINDER, radius=FINGER_RADIUS,
+                                             height=2 * ARM_HALF_HEIGHT,
+                                             collisionFramePosition=[0, ARM_LENGTH, 0],
                                              physicsClientId=client)
     left_visual = p.createVisualShape(p.GEOM_BOX, halfExtents=arm_half,
                                       visualFramePosition=[0, -ARM_LENGTH / 2, 0],
@@ -336,8 +348,8 @@ def build_robot(config: WorldConfig, x: float, y: float, yaw: float, *, floor: i
                             specularColor=_NO_SPECULAR, physicsClientId=client)
     for link in (-1, 0, 1):
         p.setCollisionFilterPair(body, floor, link, -1, 0, physicsClientId=client)
-        p.changeDynamics(body, link, lateralFriction=0.5, restitution=0.0,
-                         physicsClientId=client)
+        p.changeDynamics(body, link, lateralFriction=0.5 if link < 0 else ARM_FRICTION,
+                         restitution=0.0, physicsClientId=client)
     for j in (0, 1):
         p.setJointMotorControl2(body, j, p.POSITION_CONTROL, targetPosition=0.0,
                                 force=config.kick_arm_torque_nm,

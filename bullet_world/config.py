@@ -46,9 +46,15 @@ WORLD_PARAMS: dict[str, Param] = {
     "move_angle_deg": Param(float, 40.0, "angle of one move around the object (actions 1, 2)",
                             low=1.0, high=180.0),
     # --- kicker (two arms on vertical revolute joints, Fig. 7c)
-    "kick_arm_speed_rad_s": Param(float, 17.0, "arm speed during a kick", low=0.1, high=200.0),
+    "kick_arm_speed_rad_s": Param(float, 27.0, "arm speed during a kick", low=0.1, high=200.0),
     "kick_arm_torque_nm": Param(float, 20.0, "arm motor torque bound", low=0.01, high=1000.0),
-    "kick_angle_deg": Param(float, 75.0, "arm swing of a kick", low=5.0, high=120.0),
+    "kick_angle_deg": Param(float, 40.0, "arm swing of a kick", low=5.0, high=120.0),
+    "kick_gap_m": Param(float, 0.01, "before a kick the robot drives ahead until the object "
+                        "is this far from the folded arms (null = kick from where it stands)",
+                        low=0.0, high=0.2, nullable=True),
+    "kick_release_s": Param(float, None, "an arm that struck the object retracts once it has "
+                            "been apart from it this long (null = only at the end of the swing)",
+                            low=0.0, high=1.0, nullable=True),
     "kick_return_speed_rad_s": Param(float, 6.0, "arm speed returning to rest", low=0.1,
                                      high=200.0),
     # --- camera (fixed on the robot)

@@ -492,7 +492,7 @@ class World:
                            maxForce=self.config.robot_max_force_n, physicsClientId=self.client)
 
     def _follow(self, path: Callable[[float], tuple[float, float, float]],
-                duration_s: float) -> None:
+                duration_s: float, settle_s: float = 0.1) -> None:
         """Move the base's target along ``path(s)``, ``s`` from 0 to 1, then let it settle.
 
         The constraint pulls the base with a bounded force, so the robot pushes
@@ -503,7 +503,7 @@ class World:
         for i in range(1, n + 1):
             self._set_base_target(*path(i / n))
             self._simulate(1)
-        self._simulate(round(0.1 / dt))
+        self._simulate(max(1, round(settle_s / dt)))
 
     def _drive_to(self, x: float, y: float, yaw: float) -> None:
         x0, y0, yaw0 = self._robot_pose()
@@ -544,6 +544,29 @@ class World:
                        abs(math.degrees(turn0 + sweep)) / self.config.robot_turn_rate_deg_s)
         self._follow(path, duration)
 
+    def _close_in(self) -> None:
+        """Drive straight ahead until the object is ``kick_gap_m`` from the folded kicker.
+
+        A range reading (closest points between robot and object), like the
+        bumper sensors a real kicker would use: the strike then starts at the
+        same short distance whatever the object's shape and pose, so the arms
+        meet it early in their swing, moving almost straight forward.
+        """
+        cfg = self.config
+        if cfg.kick_gap_m is None:
+            return
+        points = p.getClosestPoints(self._robot.body, self._object.body, 1.0,
+                                    physicsClientId=self.client)
+        if not points:
+            return
+        advance = min(pt[8] for pt in points) - cfg.kick_gap_m
+        if advance <= 0.002:
+            return
+        x0, y0, yaw = self._robot_pose()
+        dx, dy = advance * math.cos(yaw), advance * math.sin(yaw)
+        self._follow(lambda s: (x0 + s * dx, y0 + s * dy, yaw),
+                     advance / cfg.robot_speed_m_s, settle_s=0.02)
+
     def _kick(self) -> None:
         """Swing both arms forward at the configured speed, bring them back, wait for rest.
 
@@ -552,6 +575,7 @@ class World:
         """
         c, cfg, robot = self.client, self.config, self._robot
         dt = cfg.time_step_s
+        self._close_in()
         for j in robot.arm_joints:
             p.setJointMotorControl2(robot.body, j, p.VELOCITY_CONTROL,
                                     targetVelocity=cfg.kick_arm_speed_rad_s,
@@ -559,6 +583,8 @@ class World:
         swing_end = math.radians(cfg.kick_angle_deg)
         swinging = set(robot.arm_joints)
         touched: set[int] = set()
+        apart = {j: 0 for j in robot.arm_joints}
+        release = None if cfg.kick_release_s is None else max(1, round(cfg.kick_release_s / dt))
         obj = self._object.body
 
         def retract(j: int) -> None:
@@ -568,16 +594,20 @@ class World:
             swinging.discard(j)
 
         def arms_out(_: int) -> bool:
-            # An arm retracts at the end of its swing, or as soon as it has struck the
-            # object and lost contact: a strike, not a shove that catches up with a
-            # slower object and hits it a second time.
+            # An arm retracts at the end of its short swing (a strike, not a shove), or,
+            # if kick_release_s is set, once it has been apart from the object that
+            # long. Retracting at the first loss of contact cut the strike short: the
+            # fingers bounce off for a step right after touching.
             for j in sorted(swinging):
                 contact = bool(p.getContactPoints(robot.body, obj, linkIndexA=j,
                                                   physicsClientId=c))
                 if contact:
                     touched.add(j)
+                    apart[j] = 0
+                elif j in touched:
+                    apart[j] += 1
                 angle = p.getJointState(robot.body, j, physicsClientId=c)[0]
-                if angle >= swing_end or (j in touched and not contact):
+                if angle >= swing_end or (release is not None and apart[j] >= release):
                     retract(j)
             return not swinging
 

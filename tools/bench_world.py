@@ -2,7 +2,7 @@
 
 Prints figures; asserts nothing (speed depends on the machine and its load).
 
-    /work/venv/bin/python tools/bench_world.py [--seed 0] [--trials 12]
+    python tools/bench_world.py [--seed 0] [--trials 12]
 """
 
 from __future__ import annotations
