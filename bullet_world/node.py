@@ -14,6 +14,12 @@ CPU allows.
 Both repliers are idempotent: a repeated seq (a retry after a lost reply) is
 answered from memory and never acted on twice, so a lossy bus changes no result.
 The learner gets pixels, the reward and "lost" only; ground truth stays here.
+
+Reliability (issue 7, docs/reliability.md): the world waits out a learner that
+stops answering. A trial stays where it is; the heartbeat state says
+``in_trial T: waiting for the learner (heartbeat lost)``; a START_TRIAL for the
+running trial (the caregiver starting it again for a restarted learner) starts
+it afresh from its seeded start, so the trial run again is the same trial.
 """
 
 from __future__ import annotations
@@ -24,11 +30,12 @@ import sys
 from typing import Any
 
 from lexlcm import conversions as conv
+from lexlcm import faults
 from lexlcm.config import Config, load_from_args
 from lexlcm.errors import ConfigError
 from lexlcm.msgs import action_t, step_result_t, trial_event_t, world_control_t
-from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL, Node,
-                         Replier)
+from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL,
+                         HeartbeatMonitor, Node, Replier)
 
 log = logging.getLogger("lexlcm.world")
 
@@ -58,8 +65,11 @@ class WorldNode:
         self.world = World(world_cfg, objects, seed=int(config.data["seed"]),
                            config_source=config.origin("world"))
         lcm_cfg = config.data["lcm"]
+        self.dropper = faults.publish_wrapper_from_config(lcm_cfg, "world")
         self.node = node or Node("world", url=lcm_cfg["url"], prefix=lcm_cfg["prefix"],
-                                 heartbeat_period_s=lcm_cfg["heartbeat_period_s"])
+                                 heartbeat_period_s=lcm_cfg["heartbeat_period_s"],
+                                 publish_wrapper=self.dropper)
+        faults.install_dropper(self.node, self.dropper)
         self.frame_seq = 0
         self.event_seq = 0
         self.trial_id = -1
@@ -67,10 +77,15 @@ class WorldNode:
         self.trial_phase = ""
         self.trial_index = -1
         self.first_frame_seq = -1
+        self.trial_kicks = 0
+        self.trial_steps = 0
         self.last_end: trial_event_t | None = None
+        self.trials_restarted = 0
         self.actions = Replier(self.node, ACTION, action_t, STEP_RESULT, self._on_action)
         self.control = Replier(self.node, WORLD_CONTROL, world_control_t, TRIAL_EVENT,
                                self._on_control, reply_seq_field="control_seq")
+        self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
+        self.node.add_counter_source(lambda: {"world:trials_restarted": self.trials_restarted})
         self.node.state = "idle"
 
     # ---------------------------------------------------------------- messages
@@ -113,11 +128,18 @@ class WorldNode:
             self.trial_object, self.trial_phase = msg.object_name, msg.phase
             self.trial_index = int(msg.trial_index)
             if c == world_control_t.START_TRIAL:
+                if self.world.trial_active:
+                    # The caregiver starts a trial again (its learner restarted or gave
+                    # the trial up); the seeded start makes it the same trial.
+                    self.trials_restarted += 1
+                    log.warning("trial %d (step %d) given up for trial %d from its start",
+                                self.trial_id, self.trial_steps, msg.trial_id)
                 self.trial_id = int(msg.trial_id)
+                self.trial_kicks = self.trial_steps = 0
                 obs = self.world.start_trial(msg.object_name, int(msg.trial_index),
                                              max_kicks=msg.max_kicks or None,
                                              max_steps=msg.max_steps or None)
-                self.node.state = "in_trial"
+                self.node.state = f"in_trial {self.trial_id}"
                 event = trial_event_t.START
             else:
                 self.trial_id = -1
@@ -138,8 +160,16 @@ class WorldNode:
                 return self._refuse(f"no running trial {msg.trial_id}")
             self.world.present(self.trial_object, self.trial_index)  # stops the trial
             self.node.state = "idle"
-            return self._end(trial_event_t.REASON_ABORTED, 0, 0)
+            return self._end(trial_event_t.REASON_ABORTED, self.trial_kicks, self.trial_steps)
         if c == world_control_t.RESET:
+            # PROTOCOL.md: forget the active trial and the answers to actions.
+            if self.world.trial_active:
+                self.world.present(self.trial_object, self.trial_index)
+                log.info("RESET: trial %d forgotten at step %d", self.trial_id,
+                         self.trial_steps)
+            self.trial_id = -1
+            self.actions.clear()
+            self.node.state = "idle"
             return self._event(trial_event_t.RESET_DONE)
         if c == world_control_t.SHUTDOWN:
             self.node.stop()
@@ -177,6 +207,7 @@ class WorldNode:
         result.trial_done = bool(out.trial_done)
         result.done_reason = REASONS[out.reason]
         result.frame_seq = frame.frame_seq
+        self.trial_kicks, self.trial_steps = int(out.kicks), int(out.steps)
         replies = [(CAMERA, frame), (STEP_RESULT, result)]
         if out.trial_done:
             self.node.state = "idle"
@@ -185,7 +216,20 @@ class WorldNode:
 
     def spin(self) -> None:
         while not self.node.stop_requested:
-            self.node.spin_once(0.1)
+            self.node.spin_once(0.05)
+            self._update_state()
+
+    def _update_state(self) -> None:
+        """Say in the heartbeat when a trial is waiting for a learner that went silent."""
+        if not self.world.trial_active:
+            return
+        lost = "learner" in self.monitor.peers() and not self.monitor.is_alive("learner")
+        state = f"in_trial {self.trial_id}"
+        if lost:
+            state += ": waiting for the learner (heartbeat lost)"
+        if state != self.node.state:
+            log.info("state: %s", state)
+            self.node.state = state
 
     def close(self) -> None:
         self.world.close()

@@ -16,6 +16,18 @@ such as ``phase 1 trial 12/60 modules 3``; counter ``progress`` counts steps don
 
 Interactive (``--interactive``, for the real robot) a human plays the caregiver: the
 node asks on the terminal for the object in view and the word, and forwards them.
+
+Reliability (issue 7, docs/reliability.md). The caregiver is the one that starts a
+trial again when it was interrupted: when the learner reports that it gave the
+trial up (``abandoned trial T start C``: the world restarted or stopped answering)
+or when the learner itself restarted (from its checkpoint), it starts trial T
+again with a new command; the world draws the trial's start from the seed and
+the trial's index, so it is the same trial. Every request is re-sent with the
+same seq until answered (a world or learner that is restarting is waited out for
+``lcm.peer_wait_s``); a START or PRESENT whose frame the learner did not get is
+repeated with the same seq, which the world answers from memory. On resume, events
+that the learner's checkpoint does not contain (it was restored from an older
+checkpoint) are dropped from ``events.jsonl`` and done again.
 """
 
 from __future__ import annotations
@@ -32,6 +44,7 @@ from typing import Any, Callable
 import numpy as np
 
 from lexlcm import conversions as conv
+from lexlcm import faults
 from lexlcm.config import Config, load_from_args
 from lexlcm.errors import ConfigError, LexlcmError, TransportError
 from lexlcm.experiment import (phase1_schedule, phase2_schedule, phase3_schedule, read_events,
@@ -39,13 +52,17 @@ from lexlcm.experiment import (phase1_schedule, phase2_schedule, phase3_schedule
 from lexlcm.msgs import (camera_frame_t, label_answer_t, label_t, learner_status_t,
                          step_result_t, trial_event_t, world_control_t)
 from lexlcm.node import (CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, LEARNER_STATUS, STEP_RESULT,
-                         TRIAL_EVENT, WORLD_CONTROL, HeartbeatMonitor, Node, Requester)
+                         TRIAL_EVENT, WORLD_CONTROL, HeartbeatMonitor, Node)
 
 log = logging.getLogger("lexlcm.caregiver")
 
 #: trial_index offset of label presentations: their views come from a random stream
 #: apart from the trials' (the world seeds each placement by seed and index).
 PRESENT_INDEX_BASE = 1_000_000
+#: Names the world process beats under (the PyBullet world, the hardware driver).
+WORLD_NODE_NAMES = ("world", "hardware_driver")
+#: Times one trial may be started again before the run gives up.
+MAX_TRIAL_STARTS = 20
 
 
 class Caregiver:
@@ -65,30 +82,45 @@ class Caregiver:
         self.cg = config.data["caregiver"]
         lcm_cfg = config.data["lcm"]
         self.out = out
+        self.dropper = faults.publish_wrapper_from_config(lcm_cfg, "caregiver")
         self.node = node or Node("caregiver", url=lcm_cfg["url"], prefix=lcm_cfg["prefix"],
-                                 heartbeat_period_s=lcm_cfg["heartbeat_period_s"])
+                                 heartbeat_period_s=lcm_cfg["heartbeat_period_s"],
+                                 publish_wrapper=self.dropper)
+        faults.install_dropper(self.node, self.dropper)
         self.ask = ask
+        self.request_timeout_s = float(lcm_cfg["request_timeout_s"])
+        self.peer_wait_s = float(lcm_cfg["peer_wait_s"])
         self.rng = np.random.default_rng([int(config.data["seed"]), 0xCA5E])
-        self.control = Requester(self.node, WORLD_CONTROL, TRIAL_EVENT, trial_event_t,
-                                 timeout_s=lcm_cfg["request_timeout_s"],
-                                 retries=lcm_cfg["request_retries"],
-                                 reply_seq_field="control_seq")
-        self.queries = Requester(self.node, LABEL_QUERY, LABEL_ANSWER, label_answer_t,
-                                 timeout_s=self.cg["query_timeout_s"],
-                                 retries=lcm_cfg["request_retries"],
-                                 seq_field="query_id", reply_seq_field="query_id")
+        self.control = faults.PatientRequester(self.node, WORLD_CONTROL, TRIAL_EVENT,
+                                               trial_event_t,
+                                               timeout_s=self.request_timeout_s,
+                                               retries=lcm_cfg["request_retries"],
+                                               reply_seq_field="control_seq")
+        self.queries = faults.PatientRequester(self.node, LABEL_QUERY, LABEL_ANSWER,
+                                               label_answer_t,
+                                               timeout_s=self.cg["query_timeout_s"],
+                                               retries=lcm_cfg["request_retries"],
+                                               seq_field="query_id",
+                                               reply_seq_field="query_id")
         self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
         self.status: dict[str, Any] | None = None
+        self.status_received_at = float("-inf")
         self.trial_ends: dict[int, trial_event_t] = {}
-        self.rewards: dict[int, list[float]] = defaultdict(list)
+        #: trial id -> steps_in_trial -> the world's step result (duplicates collapse)
+        self.steps: dict[int, dict[int, step_result_t]] = defaultdict(dict)
         self.last_frame_seq = -1
         self.node.subscribe(LEARNER_STATUS, learner_status_t, self._on_status, queue="latest")
         self.node.subscribe(TRIAL_EVENT, trial_event_t, self._on_trial_event, queue="deep")
         self.node.subscribe(STEP_RESULT, step_result_t, self._on_step, queue="deep")
         self.node.subscribe(CAMERA, camera_frame_t, self._on_frame, queue="latest")
         self.progress = 0
-        self.node.add_counter_source(lambda: {"progress": self.progress})
+        self.counters: Counter[str] = Counter()
+        self.node.add_counter_source(lambda: {"progress": self.progress,
+                                              **{f"caregiver:{k}": v
+                                                 for k, v in self.counters.items()}})
+        self.progress_state = ""
         self.label_seq = 0
+        self.modules_recorded = 0  # n_modules of the last recorded trial
         self.events_path = out / "events.jsonl"
         self.words = self._object_words()
 
@@ -110,6 +142,7 @@ class Caregiver:
     def _on_status(self, channel: str, msg: learner_status_t) -> None:
         try:
             self.status = conv.status_from_msg(msg)
+            self.status_received_at = self.node.clock()
         except LexlcmError as e:
             log.warning("%s", e)
 
@@ -119,7 +152,8 @@ class Caregiver:
 
     def _on_step(self, channel: str, msg: step_result_t) -> None:
         if msg.status == step_result_t.STATUS_OK:
-            self.rewards[int(msg.trial_id)].append(float(msg.reward))
+            # keyed by step: a result re-sent for a retry is the same step
+            self.steps[int(msg.trial_id)][int(msg.steps_in_trial)] = msg
 
     def _on_frame(self, channel: str, msg: camera_frame_t) -> None:
         self.last_frame_seq = int(msg.frame_seq)
@@ -128,10 +162,20 @@ class Caregiver:
         with open(self.events_path, "a") as f:
             f.write(json.dumps(event) + "\n")
             f.flush()
+            os.fsync(f.fileno())
 
     def say(self, state: str) -> None:
+        self.progress_state = state
         self.node.state = state
         log.info("%s", state)
+
+    def note(self, problem: str | None) -> None:
+        """Add a problem to the progress state (``None``: the problem is over)."""
+        state = self.progress_state if problem is None else f"{self.progress_state}: {problem}"
+        if state != self.node.state:
+            self.node.state = state
+            if problem is not None:
+                log.warning("%s", problem)
 
     def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
         deadline = self.node.clock() + timeout_s
@@ -143,8 +187,53 @@ class Caregiver:
                                      f"{what}")
             self.node.spin_once(0.02)
 
+    # ---------------------------------------------------------------- peers
+    def peer_alive(self, names: tuple[str, ...]) -> bool:
+        return any(self.monitor.is_alive(n) for n in names)
+
+    def peer_lost(self, names: tuple[str, ...]) -> bool:
+        """Heard once, silent now."""
+        peers = self.monitor.peers()
+        return any(n in peers for n in names) and not self.peer_alive(names)
+
+    def learner_restarts(self) -> int:
+        peer = self.monitor.peers().get("learner")
+        return 0 if peer is None else peer.restarts
+
+    def _silence(self, names: tuple[str, ...], what: str) -> Callable[[int, float], str | None]:
+        def on_silence(attempts: int, waited: float) -> str | None:
+            if waited > self.peer_wait_s:
+                return f"no answer from the {what} for {waited:.0f} s"
+            lost = " (heartbeat lost)" if self.peer_lost(names) else ""
+            self.note(f"waiting for the {what}{lost}")
+            return None
+        return on_silence
+
+    def ask_world(self, msg: world_control_t, *, resend: bool = False,
+                  allow_refused: bool = False) -> trial_event_t:
+        """Send a command and wait (patiently) for the world's answer."""
+        reply = self.control.request_patiently(msg, resend=resend,
+                                               on_silence=self._silence(WORLD_NODE_NAMES,
+                                                                        "world"))
+        self.note(None)
+        if reply.event == trial_event_t.REFUSED and not allow_refused:
+            raise LexlcmError(f"world refused command {msg.command} for {msg.object_name!r}: "
+                              f"{reply.detail}")
+        return reply
+
     def command(self, command: int, *, trial_id: int = -1, trial_index: int = 0,
-                object_name: str = "", phase: str = "", max_steps: int = 0) -> trial_event_t:
+                object_name: str = "", phase: str = "", max_steps: int = 0,
+                allow_refused: bool = False) -> trial_event_t:
+        return self.ask_world(self.control_msg(command, trial_id=trial_id,
+                                               trial_index=trial_index,
+                                               object_name=object_name, phase=phase,
+                                               max_steps=max_steps),
+                              allow_refused=allow_refused)
+
+    @staticmethod
+    def control_msg(command: int, *, trial_id: int = -1, trial_index: int = 0,
+                    object_name: str = "", phase: str = "", max_steps: int = 0
+                    ) -> world_control_t:
         msg = world_control_t()
         msg.command = command
         msg.max_steps = max_steps
@@ -152,57 +241,137 @@ class Caregiver:
         msg.trial_index = trial_index
         msg.object_name = object_name
         msg.phase = phase
-        reply = self.control.request(msg)
-        if reply.event == trial_event_t.REFUSED:
-            raise LexlcmError(f"world refused command {command} for {object_name!r}: "
-                              f"{reply.detail}")
-        return reply
+        return msg
 
     def wait_for_peers(self, timeout_s: float = 60.0) -> None:
         """Until the learner answers with a status and the world answers a RESET."""
         self.say("waiting for the learner")
         self.wait_for(lambda: self.status is not None, timeout_s, "the learner's first status")
         self.say("waiting for the world")
-        deadline = self.node.clock() + timeout_s
-        while True:
-            try:
-                self.command(world_control_t.RESET)
-                return
-            except TransportError:
-                if self.node.clock() > deadline:
-                    raise
+        self.command(world_control_t.RESET)
+
+    def wait_for_world(self) -> None:
+        """Until the world (or driver) beats again, at most ``lcm.peer_wait_s``."""
+        if not self.peer_alive(WORLD_NODE_NAMES):
+            self.note("waiting for the world (heartbeat lost)")
+            self.wait_for(lambda: self.peer_alive(WORLD_NODE_NAMES), self.peer_wait_s,
+                          "the world to come back")
+            self.note(None)
 
     # ---------------------------------------------------------------- phases
     def trial(self, trial_id: int, name: str, phase: int, phase_trial: int) -> dict[str, Any]:
-        """One interaction trial: START_TRIAL, then wait for the learner to finish it."""
-        n_before = 0 if self.status is None else self.status["n_modules"]
-        self.command(world_control_t.START_TRIAL, trial_id=trial_id, trial_index=trial_id,
-                     object_name=name, phase=str(phase),
-                     max_steps=self.config.data["learner"]["max_steps_per_trial"])
-        self.wait_for(lambda: self.status is not None and self.status["last_trial_id"] >= trial_id,
-                      self.cg["trial_timeout_s"], f"the learner to finish trial {trial_id}")
-        try:
-            self.wait_for(lambda: trial_id in self.trial_ends, 1.0,
-                          f"the world's end of trial {trial_id}")
-            end = self.trial_ends.pop(trial_id)
-        except TransportError:
-            # The learner ended its side (its own step cap): close the world's side.
-            end = self.command(world_control_t.END_TRIAL, trial_id=trial_id)
+        """One interaction trial: START_TRIAL, then wait for the learner to finish it.
+
+        If the trial is interrupted (the learner gives it up, or restarts), it is
+        started again from its beginning with a new command.
+        """
+        # From the event log, not the learner's status: a learner that finished the
+        # trial before this caregiver started (it restarted) already counts its module.
+        n_before = self.modules_recorded
+        control = self.control_msg(world_control_t.START_TRIAL, trial_id=trial_id,
+                                   trial_index=trial_id, object_name=name, phase=str(phase),
+                                   max_steps=self.config.data["learner"]["max_steps_per_trial"])
+        for starts in range(MAX_TRIAL_STARTS):
+            self.steps.pop(trial_id, None)
             self.trial_ends.pop(trial_id, None)
+            start = self.ask_world(control)
+            if self._await_trial(trial_id, control, start):
+                break
+            self.counters["trials_started_again"] += 1
+            log.warning("trial %d interrupted; starting it again (%d)", trial_id, starts + 1)
+        else:
+            raise TransportError(f"caregiver: trial {trial_id} was interrupted "
+                                 f"{MAX_TRIAL_STARTS} times")
+        steps, kicks, reason, rewards = self._close_trial(trial_id)
         s = self.status
         event = {"event": "trial", "phase": phase, "trial": trial_id, "phase_trial": phase_trial,
                  "object": name, "module": s["selected_module"],
                  "created": s["n_modules"] > n_before, "n_modules": s["n_modules"],
                  "reliability": s["reliability"], "action_value_error": s["action_value_error"],
-                 "rewards": self.rewards.pop(trial_id, []), "steps": int(end.steps),
-                 "kicks": int(end.kicks), "reason": _REASONS.get(end.reason, str(end.reason))}
+                 "rewards": rewards, "steps": steps, "kicks": kicks,
+                 "reason": _REASONS.get(reason, str(reason))}
         self.record(event)
+        self.modules_recorded = int(s["n_modules"])
         return event
+
+    def _await_trial(self, trial_id: int, control: world_control_t,
+                     start: trial_event_t) -> bool:
+        """Wait for the learner to finish the trial ``start`` began; False: start it again."""
+        control_seq = int(start.control_seq)
+        restarts = self.learner_restarts()
+        last_send = self.node.clock()
+        deadline = last_send + self.cg["trial_timeout_s"]
+        replay_every = max(2 * self.request_timeout_s, 0.5)
+        while True:
+            if self.node.stop_requested:
+                raise LexlcmError(f"stopped while waiting for trial {trial_id}")
+            s = self.status
+            if s is not None and s["last_trial_id"] >= trial_id:
+                self.note(None)
+                return True
+            if self.learner_restarts() != restarts:
+                # A new learner, from its last checkpoint: it may have finished the
+                # trial before dying; if not, the trial is run again.
+                self.note("the learner restarted")
+                self.status = None
+                self.wait_for(lambda: self.status is not None, self.peer_wait_s,
+                              "the restarted learner's status")
+                self.note(None)
+                return self.status["last_trial_id"] >= trial_id
+            state = faults.parse_learner_state(s["state"]) if s else faults.LearnerState("other")
+            if state.kind == "abandoned" and state.control_seq == control_seq:
+                self.wait_for_world()
+                return False
+            running = (state.kind == "trial" and state.control_seq == control_seq
+                       and not state.note.startswith("waiting for frame"))
+            now = self.node.clock()
+            if not running and now - last_send >= replay_every \
+                    and self.status_received_at > last_send:
+                # The learner has not begun it: the START or its first frame was lost.
+                # The same command again: the world answers it from memory.
+                self.counters["commands_repeated"] += 1
+                self.ask_world(control, resend=True)
+                last_send = self.node.clock()
+            if self.peer_lost(("learner",)):
+                self.note("waiting for the learner (heartbeat lost)")
+            elif state.kind == "trial" and "waiting for the world" in state.note:
+                self.note("waiting for the world (heartbeat lost)")
+            else:
+                self.note(None)
+            if now > deadline:
+                raise TransportError(f"caregiver: timed out after {self.cg['trial_timeout_s']:g}"
+                                     f" s waiting for the learner to finish trial {trial_id}")
+            self.node.spin_once(0.02)
+
+    def _close_trial(self, trial_id: int) -> tuple[int, int, int, list[float]]:
+        """The world's side of a finished trial: ``(steps, kicks, reason, rewards)``.
+
+        A trial that ended by itself is described by its last step result; one
+        that the learner ended (its own step limit) is ended in the world.
+        """
+        steps = self.steps.pop(trial_id, {})
+        rewards = [float(steps[k].reward) for k in sorted(steps)]
+        last = steps[max(steps)] if steps else None
+        if last is not None and last.trial_done and len(steps) == max(steps):
+            self.trial_ends.pop(trial_id, None)
+            return int(last.steps_in_trial), int(last.kicks_in_trial), int(last.done_reason), \
+                rewards
+        end = self.trial_ends.pop(trial_id, None)
+        if end is None:
+            end = self.command(world_control_t.END_TRIAL, trial_id=trial_id, allow_refused=True)
+        if end.event == trial_event_t.END and end.trial_id == trial_id:
+            return int(end.steps), int(end.kicks), int(end.reason), rewards
+        # The world no longer knows the trial (it restarted after the learner finished).
+        if last is None:
+            return 0, 0, trial_event_t.REASON_ABORTED, rewards
+        return int(last.steps_in_trial), int(last.kicks_in_trial), \
+            int(last.done_reason) if last.trial_done else trial_event_t.REASON_ABORTED, rewards
 
     def teach(self, k: int, name: str) -> dict[str, Any]:
         """Present an object and give its word about the frame the world reports."""
-        shown = self.command(world_control_t.PRESENT, trial_index=PRESENT_INDEX_BASE + k,
-                             object_name=name, phase="labels")
+        control = self.control_msg(world_control_t.PRESENT, trial_index=PRESENT_INDEX_BASE + k,
+                                   object_name=name, phase="labels")
+        shown = self.ask_world(control)
         self.label_seq += 1
         seq = self.label_seq
         label = label_t()
@@ -210,19 +379,30 @@ class Caregiver:
         label.word = self.words[name]
         label.frame_seq = int(shown.first_frame_seq)
         label.trial_id = -1
-        for _attempt in range(self.config.data["lcm"]["request_retries"] + 1):
+        t0 = self.node.clock()
+        while True:
             self.node.publish(LABEL, label)
             try:
                 self.wait_for(lambda: self.status is not None
                               and self.status["last_label_seq"] >= seq,
-                              self.config.data["lcm"]["request_timeout_s"],
-                              f"the learner to take label {seq}")
+                              self.request_timeout_s, f"the learner to take label {seq}")
                 break
             except TransportError:
-                continue
-        else:
-            raise TransportError(f"caregiver: the learner never confirmed label {seq} "
-                                 f"({label.word!r}) on {self.node.full_channel(LABEL)!r}")
+                if self.node.clock() - t0 > self.peer_wait_s:
+                    raise TransportError(
+                        f"caregiver: the learner never confirmed label {seq} ({label.word!r}) "
+                        f"on {self.node.full_channel(LABEL)!r}") from None
+            # The label or its frame was lost (or the learner is restarting): show the
+            # object again with the same command (the world re-sends the frame from
+            # memory; a restarted world shows the same view anew), then say it again.
+            self.counters["labels_repeated"] += 1
+            self.note("waiting for the learner" + (" (heartbeat lost)"
+                                                   if self.peer_lost(("learner",)) else ""))
+            shown = self.ask_world(control, resend=True)
+            if int(shown.first_frame_seq) != label.frame_seq:
+                label.frame_seq = int(shown.first_frame_seq)
+                label.utime = 0
+        self.note(None)
         s = self.status
         event = {"event": "label", "count": k + 1, "object": name, "word": label.word,
                  "labels": s["labels"], "hebbian": s["hebbian"], "n_modules": s["n_modules"]}
@@ -237,8 +417,9 @@ class Caregiver:
         names = images["names"]
         for i in range(len(names)):
             name = str(names[i])
-            reply = conv.answer_from_msg(self.queries.request(
-                conv.query_to_msg(images["images"][i], 0)))
+            reply = conv.answer_from_msg(self.queries.request_patiently(
+                conv.query_to_msg(images["images"][i], 0),
+                on_silence=self._silence(("learner",), "learner")))
             total[name] += 1
             paths[reply["path"]] += 1
             if reply["word"] == str(images["labels"][i]):
@@ -257,6 +438,7 @@ class Caregiver:
         self.out.mkdir(parents=True, exist_ok=True)
         done = read_events(self.events_path) if self.events_path.exists() else []
         self.wait_for_peers()
+        done = self.reconcile(done)
         exp = self.exp
         schedule1 = phase1_schedule(exp["training_objects"], exp["phase1_blocks"],
                                     exp["phase1_trials"],
@@ -266,6 +448,8 @@ class Caregiver:
                                     self.rng)
         images = self.test_images() if exp["phase3_trials"] >= 0 and exp["new_objects"] else None
         finished_trials = {e["trial"] for e in done if e["event"] == "trial"}
+        self.modules_recorded = next((int(e["n_modules"]) for e in reversed(done)
+                                      if e["event"] == "trial"), 0)
         finished_labels = {e["count"] for e in done if e["event"] == "label"}
         finished_evals = {e["trial"] for e in done if e["event"] == "evaluation"}
         self.label_seq = len(finished_labels)
@@ -304,6 +488,31 @@ class Caregiver:
         (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.say("done")
         return summary
+
+    def reconcile(self, done: list[dict[str, Any]]) -> list[dict[str, Any]]:
+        """The recorded events the learner's state contains; ``events.jsonl`` cut to them.
+
+        A learner resumed from an older checkpoint (``previous.json``, after the
+        last one was refused) has not learned the last trials or labels recorded;
+        they are dropped (the file is rewritten atomically, the old one kept as
+        ``events.jsonl.before-resume``) and done again, identically.
+        """
+        s = self.status
+        keep: list[dict[str, Any]] = []
+        for e in done:
+            if (e.get("event") == "trial" and e["trial"] > s["last_trial_id"]) or \
+                    (e.get("event") == "label" and e["count"] > s["last_label_seq"]):
+                break
+            keep.append(e)
+        if len(keep) < len(done):
+            log.warning("the learner's checkpoint ends before event %d of %d in %s; the rest "
+                        "is done again", len(keep) + 1, len(done), self.events_path)
+            backup = self.events_path.with_name(self.events_path.name + ".before-resume")
+            backup.write_bytes(self.events_path.read_bytes())
+            tmp = self.events_path.with_name(f".{self.events_path.name}.tmp")
+            tmp.write_text("".join(json.dumps(e) + "\n" for e in keep))
+            os.replace(tmp, self.events_path)
+        return keep
 
     def test_images(self) -> dict[str, np.ndarray]:
         from bullet_world.testimages import load_test_images  # numpy only

@@ -10,7 +10,9 @@ The run:
 3. starts ``lexlcm world`` (or ``lexlcm driver``), ``lexlcm learner`` and
    ``lexlcm caregiver`` as child processes on the config it wrote, and watches
    them: a child that dies stops the run with a message naming it (or, with
-   ``--restart-dead``, is started again, up to ``run.max_restarts`` times);
+   ``--restart-dead``, is started again, up to ``run.max_restarts`` times: the
+   learner from its last checkpoint, the caregiver from its event log, the world
+   afresh; the others wait it out, see docs/reliability.md);
 4. shows progress from the caregiver's heartbeats (phase, trial, modules,
    success rate);
 5. when the caregiver has finished, stops the others, adds ``wall_seconds`` to
@@ -18,12 +20,16 @@ The run:
 
 ``--seeds A-B`` runs several seeds one after another into ``OUT/seed<N>/`` and
 writes ``OUT/sweep.json`` (mean and spread of the success curves) and its plot.
+
+``--resume OUT`` continues a run that stopped: it refuses a damaged learner
+checkpoint with one line (and names the previous good one) before starting anything.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -36,6 +42,7 @@ import numpy as np
 
 from lexlcm.config import Config, apply_override, load_from_args
 from lexlcm.errors import ConfigError, LexlcmError
+from lexlcm.transport import resolve_url
 
 CHILD_NAMES = ("world", "learner", "caregiver")
 
@@ -131,10 +138,46 @@ def ensure_test_images(config: Config, out: Path) -> Path:
     return path
 
 
+def check_resumable(learner_dir: Path) -> str | None:
+    """Refuse (CheckpointError, one line) a damaged learner checkpoint; describe a good one.
+
+    Returns:
+        ``"after N trials and M labels"``, or None when there is no checkpoint yet
+        (the learner starts afresh).
+    """
+    from lexlcm.core.learner import CURRENT, describe_checkpoint, load_tree
+
+    directory = learner_dir / "checkpoint"
+    if not (directory / CURRENT).exists():
+        return None
+    load_tree(directory)  # raises with the file, the problem and the previous good one
+    return describe_checkpoint(directory)
+
+
+def security_notes(config: Config) -> list[str]:
+    """Warnings about choices that open the run to other hosts or to other code."""
+    notes = []
+    url = resolve_url(config.data["lcm"]["url"])
+    m = re.search(r"[?&]ttl=(\d+)", url)
+    if url.startswith("udpm://") and m and int(m.group(1)) > 0:
+        notes.append(f"LCM traffic leaves this host ({url}): anyone on the network can read "
+                     "it and publish on every channel, LCM has no authentication "
+                     "(docs/security.md)")
+    for key, section in config.data["learner"].items():
+        if isinstance(section, dict) and "import" in section:
+            notes.append(f"learner.{key}.import: the config imports {section['import']!r} "
+                         "(code named by the config runs; docs/security.md)")
+    return notes
+
+
 def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
              progress: bool, resume: bool = False) -> dict[str, Any]:
     """Run the experiment once; return its summary (also in ``out/summary.json``)."""
     t0 = time.monotonic()
+    if resume:
+        check_resumable(out / "learner")
+    for note in security_notes(config):
+        print(f"lexlcm run: warning: {note}", file=sys.stderr)
     config_path = prepare(config, out)
     images = ensure_test_images(config, out)
     exe = [sys.executable, "-m", "lexlcm"]
@@ -173,17 +216,15 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         caregiver = children[-1]
         while True:
             monitor.poll(0.2)
-            code = caregiver.proc.poll()
-            if code is not None:
-                if code != 0:
-                    raise ChildDied(f"caregiver exited with status {code}: "
-                                    f"{caregiver.last_lines()} (log: {caregiver.log_path})")
+            if caregiver.proc.poll() == 0:
                 break
-            for child in children[:-1]:
+            for child in children:
                 code = child.proc.poll()
                 if code is None:
                     continue
                 if restart_dead and child.restarts < max_restarts:
+                    # The others wait it out: the learner resumes from its checkpoint,
+                    # the caregiver skips what its event log holds (issue 7).
                     child.restarts += 1
                     monitor.write(f"{child.name} exited with status {code}; restarting "
                                   f"({child.restarts}/{max_restarts})")
@@ -299,7 +340,13 @@ def _one_line(s: dict[str, Any]) -> str:
             f"trials_to_80={s['trials_to_80']} wall={s.get('wall_seconds')}s")
 
 
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main(args) -> int:
+    # SIGTERM like Ctrl-C: unwind so that the children are stopped, never orphaned.
+    signal.signal(signal.SIGTERM, _interrupt)
     config = load_from_args(args)
     kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
                   record=bool(args.record), progress=not args.quiet)

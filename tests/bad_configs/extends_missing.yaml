@@ -1,0 +1,3 @@
+# expect: nowhere.yaml | no such file
+extends: nowhere.yaml
+seed: 1

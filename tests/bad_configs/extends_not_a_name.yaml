@@ -1,0 +1,3 @@
+# expect: extends | expected a file name, got ['default']
+extends: [default]
+seed: 1

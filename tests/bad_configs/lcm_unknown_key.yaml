@@ -1,0 +1,4 @@
+# expect: lcm.ttl | unknown key
+extends: default
+lcm:
+  ttl: 1

@@ -1,0 +1,3 @@
+# expect: learner | expected a mapping, got 5
+extends: default
+learner: 5

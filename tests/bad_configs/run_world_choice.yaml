@@ -1,0 +1,4 @@
+# expect: run.world | got 'gazebo'
+extends: default
+run:
+  world: gazebo

@@ -1,0 +1,3 @@
+# expect: seed | expected an integer | got 'zero'
+extends: default
+seed: zero

@@ -1,0 +1,3 @@
+# expect: expected a mapping at the top level, got list
+- extends: default
+- seed: 3
