@@ -61,6 +61,10 @@ LEARNER_PARAMS: dict[str, Param] = {
                                "learner at a trial's start only when the object looks familiar: "
                                "some unit of that category responds (eq. 8) at least this much",
                                low=0.0, high=1.0),
+    "relearn_repeats": Param(int, 0, "when a trial's behaviour decisively contradicts the "
+                             "photometric choice it started with, train the behaviour "
+                             "categoriser on each frame up to this many more times, until it "
+                             "agrees (0 = the paper's single presentation)", low=0, high=100),
 }
 
 EXPERIMENT_PARAMS: dict[str, Param] = {

@@ -12,6 +12,9 @@ learner:
   # the photometric module choice at a trial's start is trusted when a unit of that
   # behaviour category responds at least this much (eq. 8; 0.1 = chi-square 0.32 at sigma 0.15)
   familiar_response: 0.1
+  # a trial that decisively contradicts its photometric module choice is learnt by the
+  # behaviour categoriser until it agrees (up to 10 more presentations a frame)
+  relearn_repeats: 10
   features: {type: uv_histogram, bins: 16}
   # Table 1: gamma 0.3, DQ_threshold 1.0
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0}

@@ -122,6 +122,7 @@ class Learner:
                                     key_path="learner.label_policy")
         self.max_steps_per_trial = int(config.get("max_steps_per_trial", 20))
         self.familiar_response = float(config.get("familiar_response", 0.5))
+        self.relearn_repeats = int(config.get("relearn_repeats", 0))
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
@@ -197,8 +198,22 @@ class Learner:
             raise RuntimeError("end_trial() outside a trial")
         result = self.behavior.end_trial()
         module = int(result.module)
+        reliability = np.asarray(result.reliability, dtype=np.float64)
+        decisive = bool(result.created) or int(np.sum(reliability >= 0.0)) == 1
+        # B (section 2.4): the trial's frames are categorised by the identified behaviour.
+        # When the behaviour decisively contradicts the photometric choice the trial
+        # started with (the suggested module was rejected and one module alone fits),
+        # the categoriser is trained until it agrees (at most relearn_repeats more
+        # presentations a frame): one decisive roll of a car that looked like "the
+        # box" must outweigh the many slides that could not tell the two apart.
+        contradicted = decisive and self._suggested is not None and module != self._suggested
         for x in self._trial_features:
             self.behavior_net.train(x, module)
+            for _ in range(self.relearn_repeats if contradicted else 0):
+                best = self.behavior_net.classify(x)
+                if best is not None and best[0] == module:
+                    break
+                self.behavior_net.train(x, module)
         self.hebbian.resize(self.behavior.n_modules, len(self.words))
         summary = TrialSummary(
             trial=self.trials_done, module=module, created=bool(result.created),
