@@ -24,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from lexlcm.core.distance import chi_square_to_many
 from lexlcm.errors import CheckpointError, ConfigError
 from lexlcm.plugins import Param, Plugin, check_value
 
@@ -36,49 +37,6 @@ DEFAULT_SIGMA = 0.4
 
 _INITIAL_CAPACITY = 16  # units / examples
 _INITIAL_CATEGORIES = 4
-
-
-def _chi_square_to_many(x: np.ndarray, centres: np.ndarray,
-                        centre_sums: np.ndarray | None = None) -> np.ndarray:
-    """Eq. (14) from one vector to many: ``d_j = sum_i (x_i - m_ji)^2 / (x_i + m_ji)``.
-
-    Bins where ``x_i + m_ji == 0`` contribute 0 (both empty for histograms).
-
-    Given the row sums of ``centres``, bins where ``x_i == 0`` are not visited: there
-    the term is ``m_ji^2 / m_ji = m_ji``, so together they add ``sum_j - sum_{i in S}
-    m_ji`` with ``S`` the support of ``x``. A UV histogram of one object fills a few
-    of its 256 bins, so this is several times faster than the dense sum; the result
-    differs from it only by rounding (about 1e-16 absolute).
-
-    Args:
-        x: the query, shape ``(D,)``.
-        centres: the vectors to compare with, shape ``(J, D)``.
-        centre_sums: ``centres.sum(axis=1)``, or None for the dense computation.
-
-    Returns:
-        ``(J,)`` float64 distances.
-    """
-    # Same semantics as lexlcm.core.features.chi_square_to_many (a test pins it); kept
-    # here, with the sparse path, until the lead unifies the two.
-    x = np.asarray(x, dtype=np.float64)
-    centres = np.asarray(centres, dtype=np.float64)
-    support = None
-    if centre_sums is not None:
-        support = np.flatnonzero(x)
-        if 2 * support.size > x.size:  # dense enough: the gather would not pay
-            support = None
-    if support is not None:
-        x_s = x[support]
-        c_s = centres[:, support]
-        rest = centre_sums - c_s.sum(axis=1)  # the terms of the bins where x_i == 0
-    else:
-        x_s, c_s, rest = x, centres, 0.0
-    den = c_s + x_s
-    diff = c_s - x_s
-    np.multiply(diff, diff, out=diff)
-    den[den == 0.0] = np.inf  # a finite numerator over inf contributes exactly 0
-    np.divide(diff, den, out=diff)
-    return diff.sum(axis=1) + rest
 
 
 def _capacity(n: int, minimum: int) -> int:
@@ -134,7 +92,7 @@ class _RowStore:
 
     def distances(self, x: np.ndarray) -> np.ndarray:
         """Eq. (14) from ``x`` to every row, ``(n,)``."""
-        return _chi_square_to_many(x, self._data[:self.n], self._sums[:self.n])
+        return chi_square_to_many(x, self._data[:self.n], self._sums[:self.n])
 
 
 def _validate_params(plugin: Plugin) -> None:

@@ -31,6 +31,7 @@ from typing import ClassVar
 import cv2
 import numpy as np
 
+from lexlcm.core.distance import chi_square, chi_square_to_many  # eq. (14), re-exported
 from lexlcm.plugins import Param, Plugin
 
 __all__ = [
@@ -48,60 +49,6 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------- eq. (14)
-
-def chi_square(a: np.ndarray, b: np.ndarray) -> float:
-    """Chi-square divergence of two feature vectors, eq. (14).
-
-    ``d(a, b) = sum_i (a_i - b_i)^2 / (a_i + b_i)``; bins where ``a_i + b_i == 0``
-    contribute 0. For two normalised histograms it lies in ``[0, 2]``: 0 for
-    identical ones, 2 for ones with disjoint support.
-
-    Args:
-        a: feature vector, shape ``(D,)``.
-        b: feature vector, shape ``(D,)``.
-
-    Returns:
-        The divergence (symmetric in ``a`` and ``b``).
-
-    Raises:
-        ValueError: if the shapes differ or are not 1-D.
-    """
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
-    if a.ndim != 1 or a.shape != b.shape:
-        raise ValueError(f"chi_square needs two vectors of the same length, got shapes "
-                         f"{a.shape} and {b.shape}")
-    total = a + b
-    diff2 = (a - b) ** 2
-    return float(np.sum(np.divide(diff2, total, out=np.zeros_like(total), where=total != 0)))
-
-
-def chi_square_to_many(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
-    """Chi-square divergence, eq. (14), from one vector to each row of a matrix.
-
-    Vectorised over the rows (no Python loop), for the RBF units of the adaptive
-    networks.
-
-    Args:
-        x: feature vector, shape ``(D,)``.
-        centres: one vector per row, shape ``(J, D)`` (``J`` may be 0).
-
-    Returns:
-        ``(J,)`` array whose ``j``-th entry is ``chi_square(x, centres[j])``.
-
-    Raises:
-        ValueError: if the shapes do not fit.
-    """
-    x = np.asarray(x, dtype=np.float64)
-    centres = np.asarray(centres, dtype=np.float64)
-    if x.ndim != 1 or centres.ndim != 2 or centres.shape[1] != x.shape[0]:
-        raise ValueError(f"chi_square_to_many needs x of shape (D,) and centres of shape "
-                         f"(J, D), got {x.shape} and {centres.shape}")
-    total = centres + x
-    diff2 = (centres - x) ** 2
-    ratio = np.divide(diff2, total, out=np.zeros_like(total), where=total != 0)
-    return ratio.sum(axis=1)
-
 
 # --------------------------------------------------------------------------- geometry
 

@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from lexlcm.core.categorize import (AdaptiveNetwork, Categorizer, NearestNeighbour,
-                                    _chi_square_to_many)
+from lexlcm.core.categorize import AdaptiveNetwork, Categorizer, NearestNeighbour
+from lexlcm.core.distance import chi_square_to_many
 from lexlcm.errors import CheckpointError, ConfigError
 from lexlcm.plugins import build
 
@@ -63,7 +63,7 @@ def save_and_load(obj, fresh, tmp_path):
     (np.array([0.2, 0.8, 0.0]), np.array([0.6, 0.4, 0.0]), 1.0 / 3.0),
 ], ids=["partial-overlap", "disjoint-plus", "disjoint", "identical", "dense"])
 def test_chi_square_by_hand(a, b, expected):
-    assert _chi_square_to_many(a, b[None, :]) == pytest.approx([expected], abs=1e-15)
+    assert chi_square_to_many(a, b[None, :]) == pytest.approx([expected], abs=1e-15)
 
 
 @pytest.mark.parametrize("support", [0.1, 0.3, 0.9], ids=["sparse", "medium", "dense"])
@@ -76,9 +76,9 @@ def test_chi_square_to_many_matches_naive_loop_with_empty_bins(support, with_sum
     x = rng.random(32) * (rng.random(32) < support)
     sums = centres.sum(axis=1) if with_sums else None
     expected = [naive_chi_square(x, c) for c in centres]
-    np.testing.assert_allclose(_chi_square_to_many(x, centres, sums), expected,
+    np.testing.assert_allclose(chi_square_to_many(x, centres, sums), expected,
                                rtol=1e-13, atol=1e-15)
-    assert _chi_square_to_many(x, centres[:0], None if sums is None else sums[:0]).shape == (0,)
+    assert chi_square_to_many(x, centres[:0], None if sums is None else sums[:0]).shape == (0,)
 
 
 @pytest.mark.parametrize("with_sums", [False, True], ids=["plain", "row-sums"])
@@ -88,17 +88,15 @@ def test_chi_square_zero_denominator_with_negative_entries(with_sums):
     x = np.array([1.0, 0.0, 0.0])
     centres = np.array([[-1.0, 0.5, 0.0]])
     sums = centres.sum(axis=1) if with_sums else None
-    assert _chi_square_to_many(x, centres, sums) == pytest.approx([0.5], abs=1e-15)
+    assert chi_square_to_many(x, centres, sums) == pytest.approx([0.5], abs=1e-15)
 
 
-def test_private_chi_square_agrees_with_features_module():
-    """Pins the semantics that the lead relies on to unify the two implementations."""
-    from lexlcm.core.features import chi_square_to_many
-
+def test_sparse_chi_square_path_agrees_with_the_dense_one():
+    """The sparse path (row sums given) skips empty query bins; it must equal eq. (14)."""
     rng = np.random.default_rng(4)
     centres = sparse_histograms(rng, 50, 256, support=0.3)
     x = sparse_histograms(rng, 1, 256, support=0.3)[0]
-    np.testing.assert_allclose(_chi_square_to_many(x, centres),
+    np.testing.assert_allclose(chi_square_to_many(x, centres, centres.sum(axis=1)),
                                chi_square_to_many(x, centres), rtol=1e-14, atol=0)
 
 
