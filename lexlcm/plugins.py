@@ -215,6 +215,21 @@ class Plugin:
         return {"type": cls.plugin_name,
                 **{k: p.default for k, p in cls.params.items() if p.default is not REQUIRED}}
 
+    def check_params(self) -> None:
+        """Check the parameter attributes against ``params`` (for direct construction).
+
+        :func:`build` has already checked them with the full key path; a plugin's
+        ``__init__`` calls this so that constructing it directly with a bad value
+        (``AdaptiveNetwork(sigma=-1, dim=4)``) fails too, with a ``ValueError``
+        that names the parameter. Ints given for floats are widened.
+        """
+        for key, spec in self.params.items():
+            try:
+                setattr(self, key, check_value(spec, getattr(self, key), key_path=key,
+                                               source=None))
+            except ConfigError as e:
+                raise ValueError(str(e)) from e
+
     def to_dict(self) -> dict[str, Any]:
         """The YAML mapping that makes this instance (``type`` plus its params)."""
         return {"type": self.plugin_name, **{k: getattr(self, k) for k in self.params}}

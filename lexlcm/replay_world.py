@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lexlcm import conversions as conv
 from lexlcm.errors import LexlcmError
 from lexlcm.msgs import (action_t, camera_frame_t, learner_status_t, step_result_t, trial_event_t,
                          world_control_t)

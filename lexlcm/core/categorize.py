@@ -25,8 +25,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from lexlcm.core.distance import chi_square_to_many
-from lexlcm.errors import CheckpointError, ConfigError
-from lexlcm.plugins import Param, Plugin, check_value
+from lexlcm.errors import CheckpointError
+from lexlcm.plugins import Param, Plugin
 
 __all__ = ["Categorizer", "AdaptiveNetwork", "NearestNeighbour", "DEFAULT_SIGMA"]
 
@@ -93,21 +93,6 @@ class _RowStore:
     def distances(self, x: np.ndarray) -> np.ndarray:
         """Eq. (14) from ``x`` to every row, ``(n,)``."""
         return chi_square_to_many(x, self._data[:self.n], self._sums[:self.n])
-
-
-def _validate_params(plugin: Plugin) -> None:
-    """Check constructor values against ``plugin.params`` (for direct construction).
-
-    :func:`lexlcm.plugins.build` has already checked them with the full key path;
-    this repeats the check so that ``AdaptiveNetwork(sigma=-1, ...)`` fails too,
-    with a ``ValueError`` that names the parameter.
-    """
-    for key, spec in plugin.params.items():
-        try:
-            setattr(plugin, key, check_value(spec, getattr(plugin, key), key_path=key,
-                                             source=None))
-        except ConfigError as e:
-            raise ValueError(str(e)) from e
 
 
 def _best_category(y: np.ndarray) -> int | None:
@@ -324,7 +309,7 @@ class AdaptiveNetwork(Categorizer):
         self.w0 = w0
         self.sigma = sigma
         self.max_units = max_units
-        _validate_params(self)
+        self.check_params()
         self._n_updates = 0
         self._units = _RowStore(self.dim)
         # (category capacity, unit capacity); only [:K, :J] is meaningful
@@ -486,7 +471,7 @@ class NearestNeighbour(Categorizer):
     def __init__(self, *, sigma: float = DEFAULT_SIGMA, dim: int):
         super().__init__(dim=dim)
         self.sigma = sigma
-        _validate_params(self)
+        self.check_params()
         self._examples = _RowStore(self.dim)
         self._categories = np.zeros(self._examples.capacity, dtype=np.int64)
 

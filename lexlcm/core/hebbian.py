@@ -17,20 +17,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lexlcm.errors import CheckpointError, ConfigError
-from lexlcm.plugins import Param, Plugin, check_value
+from lexlcm.errors import CheckpointError
+from lexlcm.plugins import Param, Plugin
 
 __all__ = ["AssociationNetwork", "HebbianNetwork"]
-
-
-def _validate_params(plugin: Plugin) -> None:
-    """Check constructor values against ``plugin.params`` (for direct construction)."""
-    for key, spec in plugin.params.items():
-        try:
-            setattr(plugin, key, check_value(spec, getattr(plugin, key), key_path=key,
-                                             source=None))
-        except ConfigError as e:
-            raise ValueError(str(e)) from e
 
 
 class AssociationNetwork(Plugin):
@@ -141,7 +131,7 @@ class HebbianNetwork(AssociationNetwork):
         self.learn_on = learn_on
         self.w_min = w_min
         self.w_max = w_max
-        _validate_params(self)
+        self.check_params()
         if self.w_min is not None and self.w_max is not None and self.w_min >= self.w_max:
             raise ValueError(f"w_min ({self.w_min}) must be smaller than w_max ({self.w_max})")
         self._weights = np.zeros((0, 0))

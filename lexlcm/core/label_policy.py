@@ -19,22 +19,11 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 from lexlcm.core.hebbian import AssociationNetwork
-from lexlcm.errors import ConfigError
-from lexlcm.plugins import Param, Plugin, check_value
+from lexlcm.plugins import Param, Plugin
 
 __all__ = ["LabelDecision", "LabelPolicy", "BehaviorFirst", "VisualOnly"]
 
 Path = Literal["behavior", "label", "none"]
-
-
-def _validate_params(plugin: Plugin) -> None:
-    """Check constructor values against ``plugin.params`` (for direct construction)."""
-    for key, spec in plugin.params.items():
-        try:
-            setattr(plugin, key, check_value(spec, getattr(plugin, key), key_path=key,
-                                             source=None))
-        except ConfigError as e:
-            raise ValueError(str(e)) from e
 
 
 @dataclass(frozen=True)
@@ -121,7 +110,7 @@ class BehaviorFirst(LabelPolicy):
 
     def __init__(self, *, w_limit: float = 0.0):
         self.w_limit = w_limit
-        _validate_params(self)
+        self.check_params()
 
     def decide(self, behavior, label, hebbian) -> LabelDecision:
         m, y_m, n, y_n, strongest = self._facts(behavior, label, hebbian)

@@ -26,8 +26,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from lexlcm.errors import CheckpointError, ConfigError
-from lexlcm.plugins import Param, Plugin, check_value
+from lexlcm.errors import CheckpointError
+from lexlcm.plugins import Param, Plugin
 
 __all__ = ["BehaviorLearner", "LearningModule", "MultiModuleRL", "StepInfo", "TrialResult"]
 
@@ -386,12 +386,7 @@ class MultiModuleRL(BehaviorLearner):
         self.keep_suggested = keep_suggested
         self.vi_tolerance = vi_tolerance
         self.vi_max_iterations = vi_max_iterations
-        for key, spec in self.params.items():  # direct construction gets the same checks
-            try:
-                setattr(self, key, check_value(spec, getattr(self, key), key_path=key,
-                                               source=None))
-            except ConfigError as e:
-                raise ValueError(str(e)) from e
+        self.check_params()  # direct construction gets the same checks as build()
         self.n_states = _check_int("n_states", n_states, 1)
         self.n_actions = _check_int("n_actions", n_actions, 1)
         if isinstance(seed, np.random.Generator):
