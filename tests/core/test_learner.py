@@ -1,0 +1,120 @@
+"""The Learner composed of its plugins: pixels in, decisions out, saved and loaded."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from lexlcm.config import load_config
+from lexlcm.core.learner import Learner
+from lexlcm.errors import CheckpointError
+
+GREEN = (37, 131, 46)
+COLOURS = {"red": (200, 40, 30), "blue": (40, 60, 200), "yellow": (220, 200, 40)}
+
+
+def frame(colour: str, angle: float, round_: bool = False) -> np.ndarray:
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = GREEN
+    axes = (35, 35) if round_ else (60, 22)
+    cv2.ellipse(rgb, (160, 130), axes, angle, 0, 360, COLOURS[colour], -1)
+    return rgb
+
+
+def empty() -> np.ndarray:
+    rgb = np.zeros((240, 320, 3), np.uint8)
+    rgb[:] = GREEN
+    return rgb
+
+
+def play_trial(learner: Learner, colour: str, rng: np.random.Generator, round_: bool) -> list:
+    """A drawn object whose kick reward depends on its image angle (a toy 'cylinder')."""
+    angle = float(rng.uniform(0, 180))
+    decisions = []
+    learner.begin_trial(frame(colour, angle, round_))
+    for _ in range(6):
+        action = learner.choose_action()
+        decisions.append(action)
+        if action == 0:
+            across = abs(np.cos(np.radians(angle)))
+            reward = 1.5 * across if not round_ else 1.4
+            lost = reward > 1.0
+            learner.observe_step(action, reward, None if lost else frame(colour, angle, round_),
+                                 lost)
+            if lost:
+                break
+        else:
+            angle += 40.0 if action == 1 else -40.0
+            learner.observe_step(action, 0.0, frame(colour, angle, round_), False)
+    learner.end_trial()
+    return decisions
+
+
+@pytest.fixture
+def config():
+    return load_config(None).data["learner"]
+
+
+def drive(learner: Learner, rng: np.random.Generator, trials: int) -> list:
+    decisions = []
+    for t in range(trials):
+        colour = ["red", "blue", "yellow"][t % 3]
+        decisions.append(play_trial(learner, colour, rng, round_=(colour == "blue")))
+        if t % 3 == 2:
+            learner.teach_label(colour, frame(colour, 30.0, colour == "blue"))
+    return decisions
+
+
+def test_saved_and_loaded_learner_takes_the_same_next_100_decisions(tmp_path, config):
+    learner = Learner(config, seed=11)
+    drive(learner, np.random.default_rng(0), 9)
+    learner.save(tmp_path / "ckpt")
+    loaded = Learner.load(tmp_path / "ckpt")
+    a, b = [], []
+    for copy, out in ((learner, a), (loaded, b)):
+        rng = np.random.default_rng(1)
+        while sum(len(d) for d in out) < 100:
+            out.extend(drive(copy, rng, 1))
+        out.append([copy.answer(frame(c, 10.0 * i, c == "blue")).word
+                    for i, c in enumerate(COLOURS)])
+    assert sum(len(d) for d in a[:-1]) >= 100
+    assert a == b
+    assert json.dumps(learner.status()) == json.dumps(loaded.status())
+
+
+def test_a_different_seed_decides_differently(config):
+    a = drive(Learner(config, seed=1), np.random.default_rng(0), 6)
+    b = drive(Learner(config, seed=2), np.random.default_rng(0), 6)
+    assert a != b
+
+
+def test_empty_frames_are_no_object(config):
+    learner = Learner(config, seed=0)
+    assert learner.teach_label("ball", empty()) is False
+    answer = learner.answer(empty())
+    assert (answer.found, answer.word, answer.path) == (False, None, "none")
+    percept = learner.begin_trial(empty())
+    assert not percept.found
+
+
+def test_labels_are_learnt_from_pixels(config):
+    learner = Learner(config, seed=0)
+    for _ in range(3):
+        learner.teach_label("red thing", frame("red", 20.0))
+        learner.teach_label("yellow thing", frame("yellow", 70.0))
+    assert learner.answer(frame("red", 100.0)).word == "red thing"
+    assert learner.answer(frame("yellow", 5.0)).word == "yellow thing"
+    assert learner.status()["labels"] == ["red thing", "yellow thing"]
+
+
+def test_a_truncated_checkpoint_is_refused(tmp_path, config):
+    learner = Learner(config, seed=0)
+    drive(learner, np.random.default_rng(0), 3)
+    learner.save(tmp_path / "ckpt")
+    arrays = next((tmp_path / "ckpt").glob("arrays-*.npz"))
+    arrays.write_bytes(arrays.read_bytes()[:100])
+    with pytest.raises(CheckpointError, match="checksum|corrupt|truncated"):
+        Learner.load(tmp_path / "ckpt")
