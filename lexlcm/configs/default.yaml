@@ -17,7 +17,12 @@ learner:
   relearn_repeats: 10
   features: {type: uv_histogram, bins: 16}
   # Table 1: gamma 0.3, DQ_threshold 1.0
-  behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0}
+  # lenient_all (not in the paper): a value a module has learnt fewer than min_visits
+  # times is only bounded by the module's value range, for every module (not only the
+  # suggested one). In the PyBullet world, where a rolled object ends its trial after
+  # one kick and so leaves sparse models, it gave 4 modules on 4 of 5 seeds instead of
+  # 1 of 5, and mean success at trial 12 of 0.78 instead of 0.68 (docs/results.md).
+  behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, lenient_all: true}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

@@ -317,7 +317,8 @@ class MultiModuleRL(BehaviorLearner):
       benefit of the doubt while immature: where it has tried (s, a), or the
       successor state, fewer than ``min_visits`` times, the unknown value is only
       bounded by the module's value range and eq. (7) is the distance between the
-      target and Q intervals (0 when they overlap).
+      target and Q intervals (0 when they overlap). With ``lenient_all`` every
+      module gets this benefit of the doubt.
 
     Over a trial, a module's action value error is the largest, over the trial's
     state-action pairs, of its mean eq. (7) error on that pair; its reliability is
@@ -339,6 +340,8 @@ class MultiModuleRL(BehaviorLearner):
             state is treated as unknown (bounded by its value range).
         grace_trials: a suggested module that has learnt fewer trials than this and
             has no evidence at all in the trial gets reliability 0 instead of none.
+        lenient_all: every module, not only the suggested one, is judged with the
+            value-range bound where its values are learnt fewer than ``min_visits`` times.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -363,6 +366,9 @@ class MultiModuleRL(BehaviorLearner):
                             low=1),
         "grace_trials": Param(int, 3, "trials a module has learnt before the lack of evidence "
                               "counts against it when suggested", low=0),
+        "lenient_all": Param(bool, False, "every module, not only the suggested one, gets the "
+                             "immature-value leniency (values learnt fewer than min_visits "
+                             "times are bounded by the module's value range)"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -372,7 +378,8 @@ class MultiModuleRL(BehaviorLearner):
 
     def __init__(self, *, gamma: float = 0.3, dq_threshold: float = 1.0, epsilon: float = 0.2,
                  action_selection: str = "epsilon_greedy", explore_untried: bool = True,
-                 min_visits: int = 3, grace_trials: int = 3, keep_suggested: bool = True,
+                 min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
+                 keep_suggested: bool = True,
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
@@ -384,6 +391,7 @@ class MultiModuleRL(BehaviorLearner):
         self.min_visits = min_visits
         self.grace_trials = grace_trials
         self.keep_suggested = keep_suggested
+        self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
         self.vi_max_iterations = vi_max_iterations
         self.check_params()  # direct construction gets the same checks as build()
@@ -584,7 +592,7 @@ class MultiModuleRL(BehaviorLearner):
             # Never in this state: the module has no notion of it (this is what
             # keeps an object seen only in other states, e.g. the ball, apart).
             return float("nan")
-        if m != self._suggested:
+        if m != self._suggested and not self.lenient_all:
             v = 0.0 if terminal else module.values[s2]
             return abs(r + self.gamma * v - module.q[s, a])  # eq. (7), planner's values
         # The suggested module while immature: a value it has not learnt well

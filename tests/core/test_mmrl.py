@@ -599,3 +599,25 @@ def test_keep_suggested_keeps_a_not_contradicted_suggestion():
         rl.observe(0, 0, 0.42, -1, True)
         result = rl.end_trial()
         assert result.module == expected, keep
+
+
+@pytest.mark.parametrize("lenient_all, expected", [
+    # plain eq. (7): |0.7 + 0 - Q(0, 0)| = |0.7 - 2.0| = 1.3
+    pytest.param(False, 1.3, id="plain"),
+    # lenient: (0, 0) was tried once (< min_visits = 3), so Q is only known to lie in
+    # the module's value range [min(0, Q), max(0, Q)] = [0, 2.0]; the target 0.7 lies
+    # inside it, so the error is 0.
+    pytest.param(True, 0.0, id="lenient"),
+])
+def test_lenient_all_bounds_rarely_learnt_values_of_every_module(lenient_all, expected):
+    rl = MultiModuleRL(n_states=2, n_actions=1, seed=0, epsilon=0.0, min_visits=3,
+                       lenient_all=lenient_all)
+    rl.begin_trial(None)
+    rl.observe(0, 0, 2.0, -1, True)
+    rl.end_trial()                       # module 0: Q(0, 0) = 2.0 from one visit
+    rl.modules.append(LearningModule(2, 1, gamma=0.3))
+    rl.modules[1].add_transitions([1], [0], [0.1], [-1], [True])
+    rl.modules[1].plan()
+    rl.begin_trial(1)                    # the other module is the suggested one
+    info = rl.observe(0, 0, 0.7, -1, True)
+    assert info.action_value_error[0] == pytest.approx(expected, abs=1e-12)
