@@ -49,7 +49,7 @@ def fig11_action_value_error(events: list[dict[str, Any]], path: Path,
             ax.text(i + 1, -0.08, objects[i], transform=ax.get_xaxis_transform(), fontsize=6,
                     rotation=60, ha="left", va="top")
     ax.set_xlabel("trial", labelpad=22)
-    ax.set_ylabel("action value error (mean over the trial)")
+    ax.set_ylabel("action value error of the trial (eq. 7)")
     ax.set_title("Fig. 11: action value error of each learning module")
     ax.legend(fontsize=7, ncol=3)
     fig.tight_layout()
