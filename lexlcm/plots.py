@@ -22,6 +22,19 @@ from lexlcm.experiment import read_events  # noqa: E402
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 3))]
 
 
+def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str, *,
+            legend: dict[str, Any], labelpad: float | None = None) -> Path:
+    """Label, title and legend a figure, write it as PNG and close it."""
+    ax.set_xlabel(xlabel, labelpad=labelpad)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(**legend)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def fig11_action_value_error(events: list[dict[str, Any]], path: Path,
                              dq_threshold: float = 1.0) -> Path:
     """Fig. 11: action value error of each module against trials, new modules marked."""
@@ -48,14 +61,10 @@ def fig11_action_value_error(events: list[dict[str, Any]], path: Path,
         if i == 0 or objects[i] != objects[i - 1]:
             ax.text(i + 1, -0.08, objects[i], transform=ax.get_xaxis_transform(), fontsize=6,
                     rotation=60, ha="left", va="top")
-    ax.set_xlabel("trial", labelpad=22)
-    ax.set_ylabel("action value error of the trial (eq. 7)")
-    ax.set_title("Fig. 11: action value error of each learning module")
-    ax.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "trial",
+                   "action value error of the trial (eq. 7)",
+                   "Fig. 11: action value error of each learning module",
+                   legend=dict(fontsize=7, ncol=3), labelpad=22)
 
 
 def fig12_hebbian(events: list[dict[str, Any]], path: Path) -> Path:
@@ -73,14 +82,10 @@ def fig12_hebbian(events: list[dict[str, Any]], path: Path) -> Path:
                     y.append(w[m][n] if m < len(w) and n < len(w[m]) else np.nan)
                 ax.plot(range(1, len(labels) + 1), y, linestyle=_STYLES[m % len(_STYLES)],
                         label=f"module {m} - '{word}'")
-    ax.set_xlabel("number of labels given")
-    ax.set_ylabel("Hebbian weight W")
-    ax.set_title("Fig. 12: weight transition of the Hebbian network")
-    ax.legend(fontsize=6, ncol=2)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "number of labels given",
+                   "Hebbian weight W",
+                   "Fig. 12: weight transition of the Hebbian network",
+                   legend=dict(fontsize=6, ncol=2))
 
 
 def fig13_success(events: list[dict[str, Any]], path: Path) -> Path:
@@ -95,14 +100,10 @@ def fig13_success(events: list[dict[str, Any]], path: Path) -> Path:
         ax.plot(x, [e["mean"] for e in evals], color="k", linewidth=2, label="mean")
     ax.axhline(0.8, color="grey", linewidth=0.8, linestyle="--")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("interaction trials with the new objects")
-    ax.set_ylabel("labelling success rate")
-    ax.set_title("Fig. 13: association of labels to new objects")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "interaction trials with the new objects",
+                   "labelling success rate",
+                   "Fig. 13: association of labels to new objects",
+                   legend=dict(fontsize=7))
 
 
 def sweep_success(sweep: dict[str, Any], path: Path) -> Path:
@@ -115,14 +116,10 @@ def sweep_success(sweep: dict[str, Any], path: Path) -> Path:
     ax.plot(x, mean, color="k", label=f"mean over {len(sweep['seeds'])} seeds")
     ax.axhline(0.8, color="grey", linewidth=0.8, linestyle="--")
     ax.set_ylim(-0.02, 1.02)
-    ax.set_xlabel("interaction trials with the new objects")
-    ax.set_ylabel("mean labelling success rate")
-    ax.set_title("Fig. 13 over seeds")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(fig, ax, path, "interaction trials with the new objects",
+                   "mean labelling success rate",
+                   "Fig. 13 over seeds",
+                   legend=dict(fontsize=7))
 
 
 def plot_results(directory: str | Path, dq_threshold: float | None = None) -> list[Path]:
