@@ -368,6 +368,20 @@ def _compare(report: Report, clean: CleanRun, spec: RunSpec,
     return {"clean": result, "faulty": faulty}
 
 
+def watched_run(report: "Report", spec: "RunSpec", watcher: "BusWatcher", *args: str) -> int:
+    """Run ``spec`` to its end while ``watcher`` injects the fault; record the outcome
+    (wall time, exit status, stderr) in ``report`` and return the exit status."""
+    t0 = time.monotonic()
+    try:
+        code, _, err = finish(start_run(spec, *args))
+    finally:
+        watcher.close()
+    report.wall_s = round(time.monotonic() - t0, 2)
+    report.returncodes.append(code)
+    report.stderr.append(err)
+    return code
+
+
 def _summary(spec: RunSpec) -> dict[str, Any]:
     return json.loads((spec.out / "summary.json").read_text())
 
@@ -387,14 +401,7 @@ def kill_world(workdir: Path, at_action: int = 3) -> Report:
             kill(watcher.pid("world"))
 
     watcher.on_action = on_action
-    t0 = time.monotonic()
-    try:
-        code, _, err = finish(start_run(spec, "--restart-dead"))
-    finally:
-        watcher.close()
-    report.wall_s = round(time.monotonic() - t0, 2)
-    report.returncodes.append(code)
-    report.stderr.append(err)
+    code = watched_run(report, spec, watcher, "--restart-dead")
     report.injected["SIGKILL world"] = len(killed)
     if code == 0:
         report.observed = {"killed_in_trial": killed[0] if killed else None,
@@ -467,14 +474,7 @@ def kill_learner_restart(workdir: Path, at_label: int = 2, at_trial_step: int = 
 
     watcher.on_step = on_step
     watcher.on_status = on_status
-    t0 = time.monotonic()
-    try:
-        code, _, err = finish(start_run(spec, "--restart-dead"))
-    finally:
-        watcher.close()
-    report.wall_s = round(time.monotonic() - t0, 2)
-    report.returncodes.append(code)
-    report.stderr.append(err)
+    code = watched_run(report, spec, watcher, "--restart-dead")
     report.injected["SIGKILL learner"] = len(killed)
     if code == 0:
         report.observed = {"killed": killed, "restarts": _summary(spec)["restarts"],
@@ -500,14 +500,7 @@ def kill_caregiver(workdir: Path, at_step: int = 5) -> Report:
             kill(watcher.pid("caregiver"))
 
     watcher.on_step = on_step
-    t0 = time.monotonic()
-    try:
-        code, _, err = finish(start_run(spec, "--restart-dead"))
-    finally:
-        watcher.close()
-    report.wall_s = round(time.monotonic() - t0, 2)
-    report.returncodes.append(code)
-    report.stderr.append(err)
+    code = watched_run(report, spec, watcher, "--restart-dead")
     report.injected["SIGKILL caregiver"] = len(killed)
     if code == 0:
         # What was learned must be identical; the world's side of the one trial that
@@ -567,14 +560,7 @@ def pause(workdir: Path, pause_s: float = 2.5) -> Report:
 
     watcher.on_action = on_action
     watcher.on_step = on_step
-    t0 = time.monotonic()
-    try:
-        code, _, err = finish(start_run(spec))
-    finally:
-        watcher.close()
-    report.wall_s = round(time.monotonic() - t0, 2)
-    report.returncodes.append(code)
-    report.stderr.append(err)
+    code = watched_run(report, spec, watcher)
     report.injected = {f"SIGSTOP {name} {pause_s} s": 1 for name in paused}
     if code == 0:
         report.observed = {
