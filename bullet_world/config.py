@@ -57,6 +57,10 @@ WORLD_PARAMS: dict[str, Param] = {
                             low=0.0, high=1.0, nullable=True),
     "kick_return_speed_rad_s": Param(float, 6.0, "arm speed returning to rest", low=0.1,
                                      high=200.0),
+    "kick_aim_error_m": Param(float, 0.02, "standard deviation of the sideways offset between "
+                              "the kicker's centre line and the object's centre at a strike "
+                              "(drawn per kick, cut at 2 standard deviations; 0 = dead centre)",
+                              low=0.0, high=0.1),
     # --- camera (fixed on the robot)
     "image_width": Param(int, 320, "frame width, pixels", low=16, high=4096),
     "image_height": Param(int, 240, "frame height, pixels", low=16, high=4096),

@@ -60,6 +60,7 @@ REASON_STEP_LIMIT = "step_limit"
 # Streams of the seed sequence: trials and presentations draw from different ones.
 _STREAM_TRIAL = 0
 _STREAM_PRESENT = 1
+_STREAM_AIM = 3  # 2 is the test images' (bullet_world.testimages)
 
 
 @dataclass(frozen=True)
@@ -158,6 +159,7 @@ class _Trial:
     reason: str | None = None
     max_kicks: int = 5
     max_steps: int = 30
+    aim: np.random.Generator | None = None
 
 
 def _wrap(angle: float) -> float:
@@ -272,7 +274,9 @@ class World:
         self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
         self._trial = _Trial(object_name=object_name, index=int(trial_index),
                              max_kicks=int(max_kicks or self.config.max_kicks),
-                             max_steps=int(max_steps or self.config.max_steps))
+                             max_steps=int(max_steps or self.config.max_steps),
+                             aim=np.random.default_rng([self.seed, _STREAM_AIM,
+                                                        int(trial_index)]))
         return Observation(rgb=self.render(), object_name=object_name, index=int(trial_index),
                            kind="trial", sim_time_s=self.sim_time_s)
 
@@ -567,6 +571,24 @@ class World:
         self._follow(lambda s: (x0 + s * dx, y0 + s * dy, yaw),
                      advance / cfg.robot_speed_m_s, settle_s=0.02)
 
+    def _aim(self) -> None:
+        """Step sideways by this kick's aim error before the strike.
+
+        A real robot centres the object in its image before it kicks, and never
+        exactly: the kicker's centre line passes a few centimetres beside the
+        object's centre, so a pushed box or car turns as it slides (it would go
+        straight, in the same pose, after every kick of a perfect aim). The
+        offset is drawn from the trial's own stream, seeded by ``(seed,
+        trial_index)``, so a trial run again is the same trial.
+        """
+        sigma = self.config.kick_aim_error_m
+        trial = self._trial
+        if sigma == 0.0 or trial is None or trial.aim is None:
+            return
+        u = float(np.clip(trial.aim.normal(0.0, sigma), -2.0 * sigma, 2.0 * sigma))
+        x, y, yaw = self._robot_pose()
+        self._drive_to(x - u * math.sin(yaw), y + u * math.cos(yaw), yaw)
+
     def _kick(self) -> None:
         """Swing both arms forward at the configured speed, bring them back, wait for rest.
 
@@ -575,6 +597,7 @@ class World:
         """
         c, cfg, robot = self.client, self.config, self._robot
         dt = cfg.time_step_s
+        self._aim()
         self._close_in()
         for j in robot.arm_joints:
             p.setJointMotorControl2(robot.body, j, p.VELOCITY_CONTROL,

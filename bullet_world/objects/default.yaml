@@ -16,7 +16,11 @@
 # v^2 / (2 mu g) = 0.24 m. rolling_friction is a rolling-resistance coefficient:
 # the world pushes back on a moving object with rolling_friction x weight
 # (0.03 x g = 0.29 m/s^2), the same in every direction, so a ball or car rolling
-# at 1.2-1.6 m/s goes 2-4 m.
+# at 1.2-1.6 m/s goes 2-4 m. The cars' wheels turn on axles and roll more freely
+# (0.02): a kicked car rolls about 2.7 m, a cylinder 1.7 m (tools/kick_states.py),
+# so a car's roll is told from a cylinder's in every pose in which both roll
+# (with 0.03 the car rolled 2.1 m, and its rolls in oblique poses were within
+# DQ_threshold of the cylinder's).
 
 objects:
   # ---------------------------------------------------------------- training (Fig. 8a-d)
@@ -64,7 +68,7 @@ objects:
     wheel_width: 0.02
     mass: 0.5
     friction: 0.6
-    rolling_friction: 0.03
+    rolling_friction: 0.02
     colors: {body: [0.75, 0.15, 0.65], wheels: [0.08, 0.08, 0.08]}
 
   # ---------------------------------------------------------------- new (Fig. 8e-h)
@@ -114,5 +118,5 @@ objects:
     wheel_width: 0.022
     mass: 0.5
     friction: 0.6
-    rolling_friction: 0.03
+    rolling_friction: 0.02
     colors: {body: [0.92, 0.74, 0.22], wheels: [0.08, 0.08, 0.08]}

@@ -16,13 +16,19 @@ learner:
   # behaviour categoriser until it agrees (up to 10 more presentations a frame)
   relearn_repeats: 10
   features: {type: uv_histogram, bins: 16}
-  # Table 1: gamma 0.3, DQ_threshold 1.0
-  # lenient_all (not in the paper): a value a module has learnt fewer than min_visits
-  # times is only bounded by the module's value range, for every module (not only the
-  # suggested one). In the PyBullet world, where a rolled object ends its trial after
-  # one kick and so leaves sparse models, it gave 4 modules on 4 of 5 seeds instead of
-  # 1 of 5, and mean success at trial 12 of 0.78 instead of 0.68 (docs/results.md).
-  behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, lenient_all: true}
+  # Table 1: gamma 0.3, DQ_threshold 1.0. Beyond the paper (docs/behavior_learning.md),
+  # each measured in the PyBullet world over seeds 0-4 (docs/results.md):
+  # - spread_tolerance: a pose at the edge of a rolling window (the car kicked about 30
+  #   degrees off its axis) sometimes rolls, sometimes slides; eq. (7) errors count only
+  #   beyond the spread of the module's own targets there (without: duplicate car modules);
+  # - try_lookalikes: an object that looks like several modules' objects, or like none,
+  #   is first handled with the behaviour that promises most (the car's module circles
+  #   a car to where it rolls; the box's would kick it sideways, which cannot tell the two);
+  # - unfamiliar_epsilon: an object that looks like nothing learnt is explored at random.
+  # With the three, 4 modules on all 5 seeds (before: 4 of 5) and the Hebbian bijection
+  # on 3 of 5 (before: 1 of 5).
+  behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
+             try_lookalikes: true, unfamiliar_epsilon: 1.0}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

@@ -66,6 +66,7 @@ class TrialSummary:
     module: int
     created: bool
     suggested_module: int | None
+    lookalikes: list[int]
     n_modules: int
     reliability: list[float]
     action_value_error: list[float]
@@ -137,6 +138,7 @@ class Learner:
         self._trial_actions: list[int] = []
         self._trial_states: list[int] = []
         self._suggested: int | None = None
+        self._lookalikes: list[int] = []
         self.last_summary: TrialSummary | None = None
 
     # ----------------------------------------------------------------- trials
@@ -149,8 +151,14 @@ class Learner:
         self._trial_features = []
         self._trial_rewards, self._trial_actions, self._trial_states = [], [], []
         self._suggested = None
+        lookalikes: list[int] = []
         if percept.found:
             self._capture(percept.features)
+            # the modules whose objects this one looks like, best first (section 2.4)
+            near = [(self.behavior_net.familiarity(percept.features, k), k)
+                    for k in range(self.behavior.n_modules)]
+            lookalikes = [k for f, k in sorted(near, key=lambda fk: (-fk[0], fk[1]))
+                          if f >= self.familiar_response]
             choice = self.behavior_net.classify(percept.features)
             # Section 2.3.1: before any transition the module is chosen photometrically.
             # Only a familiar-looking object is trusted to its category: the behaviour
@@ -161,7 +169,8 @@ class Learner:
                     >= self.familiar_response:
                 self._suggested = int(choice[0])
         self._state = percept.state
-        self.behavior.begin_trial(self._suggested)
+        self._lookalikes = lookalikes
+        self.behavior.begin_trial(self._suggested, lookalikes)
         return percept
 
     @property
@@ -199,7 +208,9 @@ class Learner:
         result = self.behavior.end_trial()
         module = int(result.module)
         reliability = np.asarray(result.reliability, dtype=np.float64)
-        decisive = bool(result.created) or int(np.sum(reliability >= 0.0)) == 1
+        # decisive: a module was made, one module alone fits, or none fits and the
+        # trial went to a lookalike module that had no evidence in it
+        decisive = bool(result.created) or int(np.sum(reliability >= 0.0)) <= 1
         # B (section 2.4): the trial's frames are categorised by the identified behaviour.
         # When the behaviour decisively contradicts the photometric choice the trial
         # started with (the suggested module was rejected and one module alone fits),
@@ -217,7 +228,8 @@ class Learner:
         self.hebbian.resize(self.behavior.n_modules, len(self.words))
         summary = TrialSummary(
             trial=self.trials_done, module=module, created=bool(result.created),
-            suggested_module=self._suggested, n_modules=int(self.behavior.n_modules),
+            suggested_module=self._suggested, lookalikes=list(self._lookalikes),
+            n_modules=int(self.behavior.n_modules),
             reliability=[float(v) for v in np.asarray(result.reliability).ravel()],
             action_value_error=[float(v) for v in np.asarray(result.action_value_error).ravel()],
             steps=len(self._trial_actions), kicks=self._trial_actions.count(0),
@@ -314,6 +326,7 @@ class Learner:
             "in_trial": self.in_trial,
             "state": self._state,
             "suggested": self._suggested,
+            "lookalikes": list(self._lookalikes),
             "trial_features": (np.stack(self._trial_features) if self._trial_features
                                else np.zeros((0, self.features.dim))),
             "trial_rewards": list(self._trial_rewards),
@@ -337,6 +350,7 @@ class Learner:
         self.in_trial = bool(d["in_trial"])
         self._state = int(d["state"])
         self._suggested = None if d["suggested"] is None else int(d["suggested"])
+        self._lookalikes = [int(k) for k in d.get("lookalikes", [])]
         self._trial_features = [np.asarray(r) for r in np.asarray(d["trial_features"])]
         self._trial_rewards = [float(v) for v in d["trial_rewards"]]
         self._trial_actions = [int(v) for v in d["trial_actions"]]

@@ -21,6 +21,7 @@ this module and argued in ``docs/behavior_learning.md``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -141,6 +142,7 @@ class LearningModule:
         self.max_iterations = _check_int("max_iterations", max_iterations, 1)
         self.transition_counts = np.zeros((self.n_states, self.n_actions, self.n_states + 1))
         self.reward_sums = np.zeros((self.n_states, self.n_actions))
+        self.reward_square_sums = np.zeros((self.n_states, self.n_actions))
         self.q = np.zeros((self.n_states, self.n_actions))
         self.planning_iterations = 0
         self.planning_converged = True
@@ -187,6 +189,7 @@ class LearningModule:
                                                rewards, next_states, terminals)
         np.add.at(self.transition_counts, (s, a, np.where(term, self.terminal, s2)), 1.0)
         np.add.at(self.reward_sums, (s, a), r)
+        np.add.at(self.reward_square_sums, (s, a), r * r)
 
     # --------------------------------------------------------------- planner
     def plan(self) -> np.ndarray:
@@ -211,6 +214,28 @@ class LearningModule:
         self.planning_iterations = iterations
         self.q = q
         return q
+
+    @property
+    def target_spread(self) -> np.ndarray:
+        """Standard deviation of the module's own eq. (7) targets per pair, ``(S, A)``.
+
+        The target of a transition is ``r + gamma V(s')``; over the transitions a
+        pair has learnt, its variance is the reward's variance plus ``gamma^2``
+        times the variance of ``V(s')`` under ``P_hat`` (the terminal's value is
+        0), with the current planner's values. 0 for a pair learnt fewer than
+        twice. An object whose kick in one pose sometimes rolls and sometimes
+        slides (a pose at the edge of its rolling window) has a large spread there.
+        """
+        n = self.visits
+        mean_r = self.r_hat
+        var_r = np.divide(self.reward_square_sums, n, out=np.zeros_like(n), where=n > 0) \
+            - mean_r * mean_r
+        v = np.append(self.values, 0.0)  # successors, then the terminal
+        p = self.p_hat
+        mean_v = np.einsum("sat,t->sa", p, v)
+        var_v = np.einsum("sat,t->sa", p, v * v) - mean_v * mean_v
+        var = np.maximum(var_r, 0.0) + self.gamma ** 2 * np.maximum(var_v, 0.0)
+        return np.where(n >= 2, np.sqrt(var), 0.0)
 
     @property
     def values(self) -> np.ndarray:
@@ -238,7 +263,8 @@ class LearningModule:
     def state_dict(self) -> dict[str, Any]:
         """Counts, reward sums and Q (arrays) plus planner bookkeeping."""
         return {"transition_counts": self.transition_counts.copy(),
-                "reward_sums": self.reward_sums.copy(), "q": self.q.copy(),
+                "reward_sums": self.reward_sums.copy(),
+                "reward_square_sums": self.reward_square_sums.copy(), "q": self.q.copy(),
                 "planning_iterations": int(self.planning_iterations),
                 "planning_converged": bool(self.planning_converged),
                 "n_trials": int(self.n_trials)}
@@ -252,6 +278,8 @@ class LearningModule:
         self.transition_counts = counts.copy()
         self.reward_sums = np.asarray(d["reward_sums"], dtype=np.float64).reshape(
             self.reward_sums.shape).copy()
+        self.reward_square_sums = np.asarray(d["reward_square_sums"], dtype=np.float64).reshape(
+            self.reward_square_sums.shape).copy()
         self.q = np.asarray(d["q"], dtype=np.float64).reshape(self.q.shape).copy()
         self.planning_iterations = int(d["planning_iterations"])
         self.planning_converged = bool(d["planning_converged"])
@@ -278,8 +306,9 @@ class BehaviorLearner(Plugin):
         """Number of behaviours learnt so far."""
         raise NotImplementedError
 
-    def begin_trial(self, suggested_module: int | None) -> None:
-        """Start a trial; ``suggested_module`` is the photometric guess (or None)."""
+    def begin_trial(self, suggested_module: int | None, lookalikes: Sequence[int] = ()) -> None:
+        """Start a trial; ``suggested_module`` is the photometric guess (or None) and
+        ``lookalikes`` the modules the object looks like, best first."""
         raise NotImplementedError
 
     def select_action(self, state: int) -> int:
@@ -333,6 +362,10 @@ class MultiModuleRL(BehaviorLearner):
         gamma: decay factor of eq. (1) (Table 1: 0.3).
         dq_threshold: DQ_threshold of eq. (6) (Table 1: 1.0).
         epsilon: probability of a uniformly random action (epsilon-greedy).
+        unfamiliar_epsilon: the same in a trial that starts without a suggested
+            module, i.e. with an object that looks like none the learner knows
+            (``None``: ``epsilon``). A novel object is explored, not handled as the
+            last object was.
         action_selection: ``epsilon_greedy`` or ``most_discriminative``.
         explore_untried: the non-random choice in a state where the acting module
             has untried actions is one of those (ties broken at random).
@@ -342,6 +375,16 @@ class MultiModuleRL(BehaviorLearner):
             has no evidence at all in the trial gets reliability 0 instead of none.
         lenient_all: every module, not only the suggested one, is judged with the
             value-range bound where its values are learnt fewer than ``min_visits`` times.
+        spread_tolerance: a transition's eq. (7) error counts only beyond the
+            standard deviation of the module's own targets for the pair
+            (:attr:`LearningModule.target_spread`): a pose in which the object
+            sometimes rolls and sometimes slides is no evidence against a module
+            that has seen both.
+        try_lookalikes: when the object looks like several modules' objects (two
+            or more ``lookalikes``), or like none (no suggestion), act with those
+            modules (all of them for an unfamiliar object) in the order of the
+            reward they promise (``max Q``), each while the trial does not
+            contradict it; then the gate decides as usual.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -359,6 +402,10 @@ class MultiModuleRL(BehaviorLearner):
                        low_open=True, high_open=True),
         "dq_threshold": Param(float, 1.0, "DQ_threshold of eq. (6)", low=0.0, low_open=True),
         "epsilon": Param(float, 0.2, "probability of a random action", low=0.0, high=1.0),
+        "unfamiliar_epsilon": Param(float, None, "probability of a random action in a trial "
+                                    "that starts without a suggested module (an object that "
+                                    "looks like none learnt: it is explored); null = epsilon",
+                                    low=0.0, high=1.0, nullable=True),
         "action_selection": Param(str, "epsilon_greedy", "how the non-random action is chosen",
                                   choices=("epsilon_greedy", "most_discriminative")),
         "explore_untried": Param(bool, True, "prefer actions the acting module never tried"),
@@ -369,6 +416,14 @@ class MultiModuleRL(BehaviorLearner):
         "lenient_all": Param(bool, False, "every module, not only the suggested one, gets the "
                              "immature-value leniency (values learnt fewer than min_visits "
                              "times are bounded by the module's value range)"),
+        "spread_tolerance": Param(bool, False, "eq. (7) errors are counted beyond the spread "
+                                  "(standard deviation) of the module's own targets for the "
+                                  "pair: a pose whose outcome varies is not evidence against "
+                                  "the module that has seen it vary"),
+        "try_lookalikes": Param(bool, False, "when the object looks like several modules' "
+                                "objects, or like none, act with them in the order of the "
+                                "reward they promise, each while the trial does not "
+                                "contradict it"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -377,20 +432,25 @@ class MultiModuleRL(BehaviorLearner):
     }
 
     def __init__(self, *, gamma: float = 0.3, dq_threshold: float = 1.0, epsilon: float = 0.2,
+                 unfamiliar_epsilon: float | None = None,
                  action_selection: str = "epsilon_greedy", explore_untried: bool = True,
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
-                 keep_suggested: bool = True,
+                 keep_suggested: bool = True, try_lookalikes: bool = False,
+                 spread_tolerance: bool = False,
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
         self.gamma = gamma
         self.dq_threshold = dq_threshold
         self.epsilon = epsilon
+        self.unfamiliar_epsilon = unfamiliar_epsilon
         self.action_selection = action_selection
         self.explore_untried = explore_untried
         self.min_visits = min_visits
         self.grace_trials = grace_trials
         self.keep_suggested = keep_suggested
+        self.try_lookalikes = try_lookalikes
+        self.spread_tolerance = spread_tolerance
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
         self.vi_max_iterations = vi_max_iterations
@@ -434,7 +494,8 @@ class MultiModuleRL(BehaviorLearner):
         return self._reliability(self._trial_errors())
 
     # ---------------------------------------------------------------- trials
-    def begin_trial(self, suggested_module: int | None) -> None:
+    def begin_trial(self, suggested_module: int | None,
+                    lookalikes: Sequence[int] = ()) -> None:
         """Start a trial.
 
         Before any transition the gate has no evidence, so it acts with
@@ -444,9 +505,17 @@ class MultiModuleRL(BehaviorLearner):
         contradicted" reliability (see the class docstring), so pass None for an
         object that is photometrically unfamiliar.
 
+        ``lookalikes`` are the modules whose objects the object in view looks like
+        (best match first; photometric, section 2.4). They matter only when the
+        trial ends with no module reliable: the trial then goes to the first
+        lookalike that has *no evidence* in it (it was never in the trial's states)
+        instead of a new module. A car's module made from one roll in one pose
+        must not be duplicated by the car's next roll in another pose. With
+        ``try_lookalikes`` they also decide which module acts first.
+
         Raises:
             RuntimeError: a trial is already running.
-            ValueError: ``suggested_module`` is not an existing module.
+            ValueError: ``suggested_module`` or a lookalike is not an existing module.
         """
         if self.in_trial:
             raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
@@ -457,9 +526,32 @@ class MultiModuleRL(BehaviorLearner):
                 raise ValueError(f"suggested_module must be None or in 0..{self.n_modules - 1},"
                                  f" got {suggested_module!r}")
             suggested_module = int(suggested_module)
+        looks = []
+        for m in lookalikes:
+            if (isinstance(m, bool) or not isinstance(m, (int, np.integer))
+                    or not 0 <= m < self.n_modules):
+                raise ValueError(f"lookalikes must be modules in 0..{self.n_modules - 1}, "
+                                 f"got {m!r}")
+            looks.append(int(m))
         self._clear_trial()
         self._suggested = suggested_module
+        self._lookalikes = looks
         self._current = suggested_module if suggested_module is not None else self.last_module
+        if self.try_lookalikes:
+            # The object may afford any of several behaviours (it looks like several
+            # modules' objects, or like none): try them in the order of the reward
+            # they promise, each while the trial does not contradict it.
+            if len(looks) >= 2:
+                candidates = looks
+            elif suggested_module is None:
+                candidates = list(range(self.n_modules))
+            else:
+                candidates = []
+            self._candidates = sorted(
+                candidates, key=lambda m: (-float(self.modules[m].q.max()), candidates.index(m)))
+            if self._candidates:
+                self._trying = self._candidates[0]
+                self._current = self._trying
         self.in_trial = True
 
     def select_action(self, state: int) -> int:
@@ -477,7 +569,10 @@ class MultiModuleRL(BehaviorLearner):
         if isinstance(state, bool) or not isinstance(state, (int, np.integer)) \
                 or not 0 <= state < self.n_states:
             raise ValueError(f"state must be in 0..{self.n_states - 1}, got {state!r}")
-        if self._current is None or self.rng.random() < self.epsilon:
+        epsilon = self.epsilon
+        if self._suggested is None and self.unfamiliar_epsilon is not None:
+            epsilon = self.unfamiliar_epsilon
+        if self._current is None or self.rng.random() < epsilon:
             return int(self.rng.integers(self.n_actions))
         if self.action_selection == "most_discriminative":
             action = self._most_discriminative_action(int(state))
@@ -515,7 +610,14 @@ class MultiModuleRL(BehaviorLearner):
         self._terminals.append(terminal)
         self._errors.append(errors)
         reliability = self._reliability(self._trial_errors())
-        self._current = self._gate(reliability, self._current)
+        if self._trying is not None and reliability[self._trying] < 0.0:
+            # contradicted: the next most promising candidate that is not
+            self._trying = next((m for m in self._candidates if not reliability[m] < 0.0),
+                                None)
+        if self._trying is not None:
+            self._current = self._trying
+        else:
+            self._current = self._gate(reliability, self._current)
         return StepInfo(action_value_error=errors, reliability=reliability,
                         module=self._current)
 
@@ -544,6 +646,12 @@ class MultiModuleRL(BehaviorLearner):
             # module that fits about as well. Evidence against it (< 0) still does.
             best = s
         created = best is None or np.isnan(reliability[best]) or reliability[best] < 0.0
+        if created:
+            # No module explains the trial. A module that looks like the object but
+            # was never in these states is not contradicted: it takes the trial.
+            unseen = [m for m in self._lookalikes if np.isnan(reliability[m])]
+            if unseen:
+                best, created = unseen[0], False
         if created:
             self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
                                                tolerance=self.vi_tolerance,
@@ -575,6 +683,9 @@ class MultiModuleRL(BehaviorLearner):
         self._terminals: list[bool] = []
         self._errors: list[np.ndarray] = []  # one (M,) row of eq. (7) per transition
         self._suggested: int | None = None
+        self._lookalikes: list[int] = []
+        self._trying: int | None = None  # the candidate being tried (try_lookalikes)
+        self._candidates: list[int] = []  # in the order they are tried
         self._current: int | None = self.last_module
 
     def _require_trial(self, what: str) -> None:
@@ -585,6 +696,14 @@ class MultiModuleRL(BehaviorLearner):
         return int(candidates[0] if len(candidates) == 1 else self.rng.choice(candidates))
 
     def _step_error(self, m: int, s: int, a: int, r: float, s2: int, terminal: bool) -> float:
+        """Eq. (7) of module ``m`` for one transition (nan: no prediction), less the
+        spread of the module's own targets for the pair with ``spread_tolerance``."""
+        error = self._eq7_error(m, s, a, r, s2, terminal)
+        if self.spread_tolerance and not np.isnan(error):
+            error = max(0.0, error - float(self.modules[m].target_spread[s, a]))
+        return error
+
+    def _eq7_error(self, m: int, s: int, a: int, r: float, s2: int, terminal: bool) -> float:
         """Eq. (7) of module ``m`` for one transition (nan: no prediction)."""
         module = self.modules[m]
         visits = module.visits
@@ -684,6 +803,7 @@ class MultiModuleRL(BehaviorLearner):
             "n_states": s, "n_actions": a, "n_modules": m,
             "transition_counts": stack("transition_counts", (s, a, s + 1)),
             "reward_sums": stack("reward_sums", (s, a)),
+            "reward_square_sums": stack("reward_square_sums", (s, a)),
             "q": stack("q", (s, a)),
             "planning_iterations": [d["planning_iterations"] for d in mods],
             "planning_converged": [d["planning_converged"] for d in mods],
@@ -691,6 +811,9 @@ class MultiModuleRL(BehaviorLearner):
             "last_module": self.last_module,
             "in_trial": self.in_trial,
             "suggested_module": self._suggested,
+            "lookalikes": list(self._lookalikes),
+            "trying_module": self._trying,
+            "candidates": list(self._candidates),
             "current_module": self._current,
             "trial_states": np.asarray(self._states, dtype=np.int64),
             "trial_actions": np.asarray(self._actions, dtype=np.int64),
@@ -711,6 +834,7 @@ class MultiModuleRL(BehaviorLearner):
         m = int(d["n_modules"])
         counts = np.asarray(d["transition_counts"])
         rewards = np.asarray(d["reward_sums"])
+        squares = np.asarray(d["reward_square_sums"])
         q = np.asarray(d["q"])
         self.modules = []
         for i in range(m):
@@ -718,6 +842,7 @@ class MultiModuleRL(BehaviorLearner):
                                  tolerance=self.vi_tolerance,
                                  max_iterations=self.vi_max_iterations)
             mod.load_state_dict({"transition_counts": counts[i], "reward_sums": rewards[i],
+                                 "reward_square_sums": squares[i],
                                  "q": q[i], "planning_iterations": d["planning_iterations"][i],
                                  "planning_converged": d["planning_converged"][i],
                                  "n_trials": d["module_trials"][i]})
@@ -735,6 +860,9 @@ class MultiModuleRL(BehaviorLearner):
         errors = np.asarray(d["trial_errors"], dtype=np.float64).reshape(len(self._states), m)
         self._errors = [row.copy() for row in errors]
         self._suggested = opt(d["suggested_module"])
+        self._lookalikes = [int(m) for m in d.get("lookalikes", [])]
+        self._trying = opt(d.get("trying_module"))
+        self._candidates = [int(m) for m in d.get("candidates", [])]
         self._current = opt(d["current_module"])
         self.in_trial = bool(d["in_trial"])
         self.rng.bit_generator.state = d["rng_state"]

@@ -1,0 +1,187 @@
+"""Photometric help for the gate: lookalike modules and the exploration of novel objects.
+
+* A trial that no module explains goes to a *lookalike* module (one whose object the
+  object in view looks like) that has no evidence in the trial, instead of a new one.
+* A trial that starts without a suggested module (an object that looks like none
+  learnt) acts with ``unfamiliar_epsilon``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lexlcm.core.mmrl import LearningModule, MultiModuleRL
+
+GAMMA = 0.3
+KICK = 0
+
+
+def module_knowing(state: int, reward: float, n_states: int = 3) -> LearningModule:
+    """A kick in ``state`` yields ``reward`` and loses the object (Q = reward), 3 times."""
+    module = LearningModule(n_states, 2, gamma=GAMMA)
+    module.add_transitions([state] * 3, [KICK] * 3, [reward] * 3, [-1] * 3, [True] * 3)
+    module.plan()
+    return module
+
+
+def learner_with(*modules: LearningModule, n_states: int = 3, **params) -> MultiModuleRL:
+    learner = MultiModuleRL(n_states=n_states, n_actions=2, seed=0, **params)
+    learner.modules.extend(modules)
+    return learner
+
+
+def test_unexplained_trial_goes_to_a_lookalike_without_evidence():
+    # module 0 (box) slides in state 0 and 1; module 1 (car) has rolled only in state 2
+    box = module_knowing(0, 0.2)
+    box.add_transitions([1] * 3, [KICK] * 3, [0.2] * 3, [-1] * 3, [True] * 3)
+    box.plan()
+    car = module_knowing(2, 2.0)
+    learner = learner_with(box, car)
+    learner.begin_trial(0, lookalikes=[1, 0])
+    info = learner.observe(1, KICK, 2.0, -1, True)   # a roll in state 1: box error 1.8
+    assert info.reliability[0] == pytest.approx(1.0 - 1.8)
+    assert np.isnan(info.reliability[1])             # the car module was never in state 1
+    result = learner.end_trial()
+    assert not result.created and result.module == 1
+    assert learner.n_modules == 2
+    assert learner.modules[1].visits[1, KICK] == 1  # it learnt the roll
+
+
+def test_without_the_lookalike_the_same_trial_makes_a_new_module():
+    box = module_knowing(0, 0.2)
+    box.add_transitions([1] * 3, [KICK] * 3, [0.2] * 3, [-1] * 3, [True] * 3)
+    box.plan()
+    learner = learner_with(box, module_knowing(2, 2.0))
+    learner.begin_trial(0, lookalikes=[0])          # looks only like the box
+    learner.observe(1, KICK, 2.0, -1, True)
+    result = learner.end_trial()
+    assert result.created and result.module == 2
+
+
+def test_a_contradicted_lookalike_does_not_take_the_trial():
+    # the car module knows state 1 (a roll of 2.0); a 0.2 slide there contradicts it
+    box = module_knowing(0, 0.2)
+    car = module_knowing(1, 2.0)
+    learner = learner_with(box, car)
+    learner.begin_trial(None, lookalikes=[1])
+    learner.observe(1, KICK, 0.2 + 1.5, -1, True)  # 1.7: car error 0.3, box never in 1
+    assert learner.end_trial().module == 1          # plainly reliable, no lookalike rule
+    learner.begin_trial(None, lookalikes=[1])
+    info = learner.observe(1, KICK, 4.0, -1, True)  # car error about 2
+    assert info.reliability[1] < 0
+    result = learner.end_trial()
+    assert result.created
+
+
+def test_first_lookalike_without_evidence_wins():
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(2, 2.0),
+                           module_knowing(2, 1.0))
+    learner.begin_trial(None, lookalikes=[2, 1])
+    learner.observe(1, KICK, 3.0, -1, True)  # state 1: no module has been there
+    result = learner.end_trial()
+    assert result.module == 2 and not result.created
+
+
+@pytest.mark.parametrize("bad", [[5], [-1], [True], ["0"]])
+def test_bad_lookalikes_are_refused(bad):
+    learner = learner_with(module_knowing(0, 0.2))
+    with pytest.raises(ValueError, match="lookalikes"):
+        learner.begin_trial(None, lookalikes=bad)
+
+
+def test_lookalikes_survive_a_checkpoint_mid_trial():
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(2, 2.0))
+    learner.begin_trial(None, lookalikes=[1])
+    learner.observe(1, KICK, 3.0, -1, True)
+    state = learner.state_dict()
+    again = MultiModuleRL(n_states=3, n_actions=2, seed=0)
+    again.load_state_dict(state)
+    assert again.end_trial().module == learner.end_trial().module == 1
+
+
+def _random_share(learner: MultiModuleRL, suggested: int | None, n: int = 2000) -> float:
+    """Share of decisions in state 0 that are not the acting module's greedy kick."""
+    others = 0
+    for _ in range(n):
+        learner.begin_trial(suggested)
+        others += learner.select_action(0) != KICK
+        learner.end_trial()
+    return others / n
+
+
+def test_a_novel_object_is_explored_with_unfamiliar_epsilon():
+    module = module_knowing(0, 1.0)
+    module.add_transitions([0] * 3, [1] * 3, [0.0] * 3, [-1] * 3, [True] * 3)
+    module.plan()  # greedy in state 0: kick (Q 1.0 against 0.0)
+    learner = learner_with(module, epsilon=0.1, unfamiliar_epsilon=1.0)
+    learner.last_module = 0
+    # suggested: epsilon 0.1, a random action is the other one half the time -> 0.05
+    assert _random_share(learner, 0) == pytest.approx(0.05, abs=0.02)
+    # no suggestion: every action is random -> the other one half the time
+    assert _random_share(learner, None) == pytest.approx(0.5, abs=0.04)
+
+
+def test_unfamiliar_epsilon_null_is_plain_epsilon():
+    module = module_knowing(0, 1.0)
+    module.add_transitions([0] * 3, [1] * 3, [0.0] * 3, [-1] * 3, [True] * 3)
+    module.plan()
+    learner = learner_with(module, epsilon=0.1)
+    learner.last_module = 0
+    assert _random_share(learner, None) == pytest.approx(0.05, abs=0.02)
+
+
+def _box_and_car() -> tuple[LearningModule, LearningModule]:
+    """box: kicks slide (0.2) in states 0 and 1; car: a kick rolls (2.0) in state 2."""
+    box = module_knowing(0, 0.2)
+    box.add_transitions([1] * 3, [KICK] * 3, [0.2] * 3, [-1] * 3, [True] * 3)
+    box.plan()
+    return box, module_knowing(2, 2.0)
+
+
+def test_try_lookalikes_acts_first_with_the_most_promising_lookalike():
+    box, car = _box_and_car()
+    learner = learner_with(box, car, try_lookalikes=True, epsilon=0.0)
+    learner.begin_trial(0, lookalikes=[0, 1])   # looks most like the box
+    assert learner.current_module == 1           # but the car promises 2.0 against 0.2
+    # a slide in state 0: the box fits, the car module has never been there (no
+    # evidence): the learner goes on trying the car's behaviour
+    info = learner.observe(0, KICK, 0.2, 0, False)
+    assert info.reliability[0] > 0 and np.isnan(info.reliability[1])
+    assert info.module == 1
+    # a slide in state 2, where the car rolls: the car is contradicted, the gate takes over
+    info = learner.observe(2, KICK, 0.2, -1, True)
+    assert info.reliability[1] < 0
+    assert info.module == 0
+    result = learner.end_trial()
+    assert result.module == 0 and not result.created
+
+
+def test_without_try_lookalikes_the_gate_acts_with_the_most_reliable():
+    box, car = _box_and_car()
+    learner = learner_with(box, car, epsilon=0.0)
+    learner.begin_trial(0, lookalikes=[0, 1])
+    assert learner.current_module == 0
+    assert learner.observe(0, KICK, 0.2, 0, False).module == 0
+
+
+def test_one_lookalike_is_not_tried_against_the_suggestion():
+    box, car = _box_and_car()
+    learner = learner_with(box, car, try_lookalikes=True, epsilon=0.0)
+    learner.begin_trial(0, lookalikes=[0])
+    assert learner.current_module == 0
+
+
+def test_an_unfamiliar_object_is_tried_with_every_behaviour_by_promise():
+    box, car = _box_and_car()
+    cylinder = module_knowing(0, 1.5)        # promises 1.5, knows state 0
+    learner = learner_with(box, car, cylinder, try_lookalikes=True, epsilon=0.0)
+    learner.begin_trial(None)                # looks like nothing learnt
+    assert learner.current_module == 1       # the car promises most (2.0)
+    # a slide in state 2 contradicts the car (error 1.8); the cylinder (1.5) is next, and
+    # a kick in state 0 that moves nothing contradicts it too (1.5; the box: 0.2)
+    assert learner.observe(2, KICK, 0.2, 2, False).module == 2
+    info = learner.observe(0, KICK, 0.0, -1, True)
+    assert info.reliability[1] < 0 and info.reliability[2] < 0
+    assert info.module == 0
+    assert learner.end_trial().module == 0
