@@ -118,3 +118,19 @@ def test_a_truncated_checkpoint_is_refused(tmp_path, config):
     arrays.write_bytes(arrays.read_bytes()[:100])
     with pytest.raises(CheckpointError, match="checksum|corrupt|truncated"):
         Learner.load(tmp_path / "ckpt")
+
+
+def test_lookalikes_are_the_modules_the_first_frame_looks_like(config):
+    learner = Learner(config, seed=0)
+    rng = np.random.default_rng(0)
+    play_trial(learner, "red", rng, round_=True)      # module 0: the red ball
+    play_trial(learner, "yellow", rng, round_=False)  # another object, another module
+    assert learner.behavior.n_modules == 2
+    learner.begin_trial(frame("red", 0.0, round_=True))
+    learner.observe_step(0, 1.4, None, True)
+    summary = learner.end_trial()
+    assert summary.suggested_module == 0 and summary.lookalikes == [0]
+    learner.begin_trial(frame("blue", 0.0, round_=True))  # looks like neither
+    learner.observe_step(0, 1.4, None, True)
+    summary = learner.end_trial()
+    assert summary.suggested_module is None and summary.lookalikes == []
