@@ -66,7 +66,6 @@ class TrialSummary:
     module: int
     created: bool
     suggested_module: int | None
-    lookalikes: list[int]
     n_modules: int
     reliability: list[float]
     action_value_error: list[float]
@@ -76,6 +75,8 @@ class TrialSummary:
     actions: list[int]
     states: list[int]
     frames_trained: int
+    #: the modules the first frame looked like, best first (absent in older checkpoints)
+    lookalikes: list[int] = field(default_factory=list)
 
 
 @dataclass

@@ -278,8 +278,16 @@ class LearningModule:
         self.transition_counts = counts.copy()
         self.reward_sums = np.asarray(d["reward_sums"], dtype=np.float64).reshape(
             self.reward_sums.shape).copy()
-        self.reward_square_sums = np.asarray(d["reward_square_sums"], dtype=np.float64).reshape(
-            self.reward_square_sums.shape).copy()
+        if d.get("reward_square_sums") is not None:
+            self.reward_square_sums = np.asarray(d["reward_square_sums"],
+                                                 dtype=np.float64).reshape(
+                self.reward_square_sums.shape).copy()
+        else:
+            # a checkpoint from before spread_tolerance: no spread is known, so
+            # every pair's rewards are taken to have been equal (spread 0)
+            n = counts.sum(axis=2)
+            self.reward_square_sums = np.divide(self.reward_sums ** 2, n,
+                                                out=np.zeros_like(n), where=n > 0)
         self.q = np.asarray(d["q"], dtype=np.float64).reshape(self.q.shape).copy()
         self.planning_iterations = int(d["planning_iterations"])
         self.planning_converged = bool(d["planning_converged"])
@@ -834,7 +842,7 @@ class MultiModuleRL(BehaviorLearner):
         m = int(d["n_modules"])
         counts = np.asarray(d["transition_counts"])
         rewards = np.asarray(d["reward_sums"])
-        squares = np.asarray(d["reward_square_sums"])
+        squares = d.get("reward_square_sums")
         q = np.asarray(d["q"])
         self.modules = []
         for i in range(m):
@@ -842,7 +850,8 @@ class MultiModuleRL(BehaviorLearner):
                                  tolerance=self.vi_tolerance,
                                  max_iterations=self.vi_max_iterations)
             mod.load_state_dict({"transition_counts": counts[i], "reward_sums": rewards[i],
-                                 "reward_square_sums": squares[i],
+                                 "reward_square_sums": None if squares is None
+                                 else np.asarray(squares)[i],
                                  "q": q[i], "planning_iterations": d["planning_iterations"][i],
                                  "planning_converged": d["planning_converged"][i],
                                  "n_trials": d["module_trials"][i]})

@@ -69,3 +69,14 @@ def test_reward_squares_survive_a_checkpoint():
     again = MultiModuleRL(n_states=2, n_actions=2, seed=0, spread_tolerance=True)
     again.load_state_dict(learner.state_dict())
     assert np.array_equal(again.modules[0].target_spread, learner.modules[0].target_spread)
+
+
+def test_a_checkpoint_from_before_spread_tolerance_loads_with_no_spread():
+    learner = MultiModuleRL(n_states=2, n_actions=2, seed=0, spread_tolerance=True)
+    learner.modules.append(two_outcome_module())
+    state = learner.state_dict()
+    del state["reward_square_sums"]  # as written before the key existed
+    again = MultiModuleRL(n_states=2, n_actions=2, seed=0, spread_tolerance=True)
+    again.load_state_dict(state)
+    assert np.array_equal(again.modules[0].q, learner.modules[0].q)
+    assert np.all(again.modules[0].target_spread == 0.0)
