@@ -21,9 +21,9 @@ learner:
   # - spread_tolerance: a pose at the edge of a rolling window (the car kicked about 30
   #   degrees off its axis) sometimes rolls, sometimes slides; eq. (7) errors count only
   #   beyond the spread of the module's own targets there (without: duplicate car modules);
-  # - try_lookalikes: an object that looks like several modules' objects, or like none,
-  #   is first handled with the behaviour that promises most (the car's module circles
-  #   a car to where it rolls; the box's would kick it sideways, which cannot tell the two);
+  # - try_lookalikes: an object that looks like several modules' objects is first
+  #   handled with the behaviour that promises most (the car's module circles a car to
+  #   where it rolls; the box's would kick it sideways, which cannot tell the two);
   # - unfamiliar_epsilon: an object that looks like nothing learnt is explored at random.
   # With the three, 4 modules on all 5 seeds (before: 4 of 5) and the Hebbian bijection
   # on 3 of 5 (before: 1 of 5).
