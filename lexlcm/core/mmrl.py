@@ -299,7 +299,7 @@ class BehaviorLearner(Plugin):
 
     Call order for one trial::
 
-        begin_trial(suggested_module)          # before the first action
+        begin_trial(suggested_module, lookalikes)   # before the first action
         repeat: a = select_action(s); <act>; observe(s, a, r, s_next, terminal)
         result = end_trial()                   # learning happens here
 
