@@ -156,18 +156,17 @@ class Learner:
         if percept.found:
             self._capture(percept.features)
             # the modules whose objects this one looks like, best first (section 2.4)
-            near = [(self.behavior_net.familiarity(percept.features, k), k)
-                    for k in range(self.behavior.n_modules)]
-            lookalikes = [k for f, k in sorted(near, key=lambda fk: (-fk[0], fk[1]))
-                          if f >= self.familiar_response]
+            familiarity = [self.behavior_net.familiarity(percept.features, k)
+                           for k in range(self.behavior.n_modules)]
+            lookalikes = sorted((k for k, f in enumerate(familiarity)
+                                 if f >= self.familiar_response),
+                                key=lambda k: -familiarity[k])
             choice = self.behavior_net.classify(percept.features)
             # Section 2.3.1: before any transition the module is chosen photometrically.
             # Only a familiar-looking object is trusted to its category: the behaviour
             # learner gives the suggested module the benefit of the doubt, which must
             # not let an unfamiliar object join the least unlike module.
-            if choice is not None and choice[0] < self.behavior.n_modules and \
-                    self.behavior_net.familiarity(percept.features, choice[0]) \
-                    >= self.familiar_response:
+            if choice is not None and choice[0] in lookalikes:
                 self._suggested = int(choice[0])
         self._state = percept.state
         self._lookalikes = lookalikes

@@ -555,8 +555,8 @@ class MultiModuleRL(BehaviorLearner):
                 candidates = list(range(self.n_modules))
             else:
                 candidates = []
-            self._candidates = sorted(
-                candidates, key=lambda m: (-float(self.modules[m].q.max()), candidates.index(m)))
+            # sorted() is stable: equal promises keep the photometric order
+            self._candidates = sorted(candidates, key=lambda m: -float(self.modules[m].q.max()))
             if self._candidates:
                 self._trying = self._candidates[0]
                 self._current = self._trying
