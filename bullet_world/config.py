@@ -41,7 +41,7 @@ WORLD_PARAMS: dict[str, Param] = {
     "robot_speed_m_s": Param(float, 0.5, "top speed of the base", low=0.01, high=5.0),
     "robot_turn_rate_deg_s": Param(float, 180.0, "top yaw rate of the base", low=1.0,
                                    high=3600.0),
-    "working_distance_m": Param(float, 0.31, "robot centre to object centre when facing it",
+    "working_distance_m": Param(float, 0.33, "robot centre to object centre when facing it",
                                 low=0.2, high=2.0),
     "move_angle_deg": Param(float, 40.0, "angle of one move around the object (actions 1, 2)",
                             low=1.0, high=180.0),

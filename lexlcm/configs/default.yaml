@@ -27,8 +27,11 @@ learner:
   # - unfamiliar_epsilon: an object that looks like nothing learnt is explored at random.
   # With the three, 4 modules on all 5 seeds (before: 4 of 5) and the Hebbian bijection
   # on 3 of 5 (before: 1 of 5).
+  # - untried_lookalikes: a trial no module explains goes to a lookalike module that is
+  #   contradicted only on pairs it never tried (Q = 0 there), not to a new module (without:
+  #   the car's second module when its module first kicks in a new pose).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
-             try_lookalikes: true, unfamiliar_epsilon: 1.0}
+             try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

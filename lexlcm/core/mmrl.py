@@ -393,6 +393,10 @@ class MultiModuleRL(BehaviorLearner):
             modules (all of them for an unfamiliar object) in the order of the
             reward they promise (``max Q``), each while the trial does not
             contradict it; then the gate decides as usual.
+        untried_lookalikes: a trial that no module explains goes to the first
+            lookalike that nothing it has learnt contradicts: its eq. (7) errors on
+            the pairs it never tried (``Q = 0`` there) are no evidence against it.
+            Without this only a lookalike never in the trial's states takes it.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -432,6 +436,10 @@ class MultiModuleRL(BehaviorLearner):
                                 "objects, or like none, act with them in the order of the "
                                 "reward they promise, each while the trial does not "
                                 "contradict it"),
+        "untried_lookalikes": Param(bool, False, "a trial no module explains goes to the "
+                                    "first lookalike not contradicted on any pair it has "
+                                    "tried (pairs it never tried are no evidence against "
+                                    "it), instead of to a new module"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -444,7 +452,7 @@ class MultiModuleRL(BehaviorLearner):
                  action_selection: str = "epsilon_greedy", explore_untried: bool = True,
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
                  keep_suggested: bool = True, try_lookalikes: bool = False,
-                 spread_tolerance: bool = False,
+                 spread_tolerance: bool = False, untried_lookalikes: bool = False,
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
@@ -459,6 +467,7 @@ class MultiModuleRL(BehaviorLearner):
         self.keep_suggested = keep_suggested
         self.try_lookalikes = try_lookalikes
         self.spread_tolerance = spread_tolerance
+        self.untried_lookalikes = untried_lookalikes
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
         self.vi_max_iterations = vi_max_iterations
@@ -656,10 +665,14 @@ class MultiModuleRL(BehaviorLearner):
         created = best is None or np.isnan(reliability[best]) or reliability[best] < 0.0
         if created:
             # No module explains the trial. A module that looks like the object but
-            # was never in these states is not contradicted: it takes the trial.
-            unseen = [m for m in self._lookalikes if np.isnan(reliability[m])]
-            if unseen:
-                best, created = unseen[0], False
+            # was never in these states is not contradicted: it takes the trial
+            # (with untried_lookalikes, also one contradicted only on pairs it
+            # never tried: a car's module that never kicked in this pose).
+            for m in self._lookalikes:
+                r = self._tried_reliability(m) if self.untried_lookalikes else reliability[m]
+                if np.isnan(r) or (self.untried_lookalikes and r >= 0.0):
+                    best, created = m, False
+                    break
         if created:
             self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
                                                tolerance=self.vi_tolerance,
@@ -758,6 +771,14 @@ class MultiModuleRL(BehaviorLearner):
                              out=np.full(errors.shape[1], -np.inf), where=count > 0)
             out = np.maximum(out, mean)
         return np.where(np.isfinite(out), out, np.nan)
+
+    def _tried_reliability(self, m: int) -> float:
+        """Eq. (6) of module ``m`` over the trial's pairs that ``m`` has tried (nan: none)."""
+        visits = self.modules[m].visits
+        tried = np.array([visits[s, a] > 0 for s, a in zip(self._states, self._actions)])
+        errors = np.vstack(self._errors)[:, m].copy()
+        errors[~tried] = np.nan
+        return float(self.dq_threshold - self._aggregate(errors[:, None])[0])
 
     def _reliability(self, trial_errors: np.ndarray) -> np.ndarray:
         """Eq. (6) per module; a young suggested module without evidence gets 0."""

@@ -185,3 +185,74 @@ def test_an_unfamiliar_object_is_tried_with_every_behaviour_by_promise():
     assert info.reliability[1] < 0 and info.reliability[2] < 0
     assert info.module == 0
     assert learner.end_trial().module == 0
+
+
+# --- untried_lookalikes: the pairs a lookalike never tried are no evidence against it
+MOVE = 1
+
+
+def car_module_that_never_kicked_in_state_1() -> LearningModule:
+    """Rolls (2.0) when kicked in state 2; in state 1 it has only moved (to state 2)."""
+    car = module_knowing(2, 2.0)
+    car.add_transitions([1] * 3, [MOVE] * 3, [0.0] * 3, [2] * 3, [False] * 3)
+    car.plan()
+    return car
+
+
+def test_a_lookalike_contradicted_only_on_an_untried_pair_takes_the_trial():
+    car = car_module_that_never_kicked_in_state_1()
+    # Q(1, move) = 0 + 0.3 * V(2) = 0.3 * 2.0 = 0.6; Q(1, kick) = 0 (never tried)
+    assert car.q[1, MOVE] == pytest.approx(0.6)
+    assert car.q[1, KICK] == 0.0
+    learner = learner_with(module_knowing(1, 0.2), car, untried_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[1, 0])
+    learner.observe(1, MOVE, 0.0, 1, False)  # car: |0 + 0.3 * V(1) - 0.6|, V(1) = 0.6: 0.42
+    info = learner.observe(1, KICK, 2.5, -1, True)  # a roll where the car never kicked
+    # box: |2.5 - 0.2| = 2.3; car: |2.5 - 0| = 2.5 on the untried pair
+    assert info.reliability[0] == pytest.approx(1.0 - 2.3)
+    assert info.reliability[1] == pytest.approx(1.0 - 2.5)
+    # on the pair it tried alone the car module is within the threshold: 1 - 0.42
+    assert learner._tried_reliability(1) == pytest.approx(1.0 - 0.42)
+    result = learner.end_trial()
+    assert not result.created and result.module == 1
+    assert learner.modules[1].visits[1, KICK] == 1
+
+
+def test_without_untried_lookalikes_the_same_trial_makes_a_new_module():
+    learner = learner_with(module_knowing(1, 0.2), car_module_that_never_kicked_in_state_1())
+    learner.begin_trial(None, lookalikes=[1, 0])
+    learner.observe(1, MOVE, 0.0, 1, False)
+    learner.observe(1, KICK, 2.5, -1, True)
+    result = learner.end_trial()
+    assert result.created and result.module == 2
+
+
+def test_a_lookalike_contradicted_on_a_pair_it_tried_makes_a_new_module():
+    car = car_module_that_never_kicked_in_state_1()
+    learner = learner_with(module_knowing(1, 0.2), car, untried_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[1, 0])
+    learner.observe(2, KICK, 0.1, -1, True)  # a slide where the car rolled: error 1.9
+    learner.observe(1, KICK, 2.5, -1, True)
+    assert learner._tried_reliability(1) == pytest.approx(1.0 - 1.9)
+    result = learner.end_trial()
+    assert result.created and result.module == 2
+
+
+def test_a_module_that_is_no_lookalike_does_not_take_the_trial_through_untried_pairs():
+    learner = learner_with(module_knowing(1, 0.2), car_module_that_never_kicked_in_state_1(),
+                           untried_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[0])  # looks only like the box
+    learner.observe(1, MOVE, 0.0, 1, False)
+    learner.observe(1, KICK, 2.5, -1, True)
+    result = learner.end_trial()
+    assert result.created and result.module == 2
+
+
+def test_lookalikes_are_taken_in_their_photometric_order():
+    # both car modules fit on their tried pairs; the one the object looks like most wins
+    learner = learner_with(module_knowing(1, 0.2), car_module_that_never_kicked_in_state_1(),
+                           car_module_that_never_kicked_in_state_1(), untried_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[2, 1, 0])
+    learner.observe(1, MOVE, 0.0, 1, False)
+    learner.observe(1, KICK, 2.5, -1, True)
+    assert learner.end_trial().module == 2
