@@ -61,6 +61,9 @@ LEARNER_PARAMS: dict[str, Param] = {
                                "learner at a trial's start only when the object looks familiar: "
                                "some unit of that category responds (eq. 8) at least this much",
                                low=0.0, high=1.0),
+    "lookalikes_all_frames": Param(bool, False, "at a trial's end, the modules the object "
+                                   "looked like in any of its frames (not only the first) may "
+                                   "take a trial that no module explains"),
     "relearn_repeats": Param(int, 0, "when a trial's behaviour decisively contradicts the "
                              "photometric choice it started with, train the behaviour "
                              "categoriser on each frame up to this many more times, until it "

@@ -15,6 +15,10 @@ learner:
   # a trial that decisively contradicts its photometric module choice is learnt by the
   # behaviour categoriser until it agrees (up to 10 more presentations a frame)
   relearn_repeats: 10
+  # a trial that no module explains may go to a module the object looked like in any of
+  # its frames, not only the first (a cylinder first seen end-on, its white cap, looks
+  # like nothing learnt; from the side it looks like the cylinder)
+  lookalikes_all_frames: true
   features: {type: uv_histogram, bins: 16}
   # Table 1: gamma 0.3, DQ_threshold 1.0. Beyond the paper (docs/behavior_learning.md),
   # each measured in the PyBullet world over seeds 0-4 (docs/results.md):

@@ -77,6 +77,8 @@ class TrialSummary:
     frames_trained: int
     #: the modules the first frame looked like, best first (absent in older checkpoints)
     lookalikes: list[int] = field(default_factory=list)
+    #: with ``lookalikes_all_frames``: the modules only later frames looked like
+    later_lookalikes: list[int] = field(default_factory=list)
 
 
 @dataclass
@@ -125,6 +127,7 @@ class Learner:
         self.max_steps_per_trial = int(config.get("max_steps_per_trial", 20))
         self.familiar_response = float(config.get("familiar_response", 0.5))
         self.relearn_repeats = int(config.get("relearn_repeats", 0))
+        self.lookalikes_all_frames = bool(config.get("lookalikes_all_frames", False))
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
@@ -156,11 +159,7 @@ class Learner:
         if percept.found:
             self._capture(percept.features)
             # the modules whose objects this one looks like, best first (section 2.4)
-            familiarity = [self.behavior_net.familiarity(percept.features, k)
-                           for k in range(self.behavior.n_modules)]
-            lookalikes = sorted((k for k, f in enumerate(familiarity)
-                                 if f >= self.familiar_response),
-                                key=lambda k: -familiarity[k])
+            lookalikes = self._lookalikes_of([percept.features])
             choice = self.behavior_net.classify(percept.features)
             # Section 2.3.1: before any transition the module is chosen photometrically.
             # Only a familiar-looking object is trusted to its category: the behaviour
@@ -205,7 +204,12 @@ class Learner:
         """Assign the trial to a module (A), re-plan, and train the behaviour net (B)."""
         if not self.in_trial:
             raise RuntimeError("end_trial() outside a trial")
-        result = self.behavior.end_trial()
+        later: list[int] = []
+        if self.lookalikes_all_frames and self._trial_features:
+            # the robot has seen the object from other sides since the first frame
+            later = [k for k in self._lookalikes_of(self._trial_features)
+                     if k not in self._lookalikes]
+        result = self.behavior.end_trial(later)
         module = int(result.module)
         reliability = np.asarray(result.reliability, dtype=np.float64)
         # decisive: a module was made, one module alone fits, or none fits and the
@@ -229,6 +233,7 @@ class Learner:
         summary = TrialSummary(
             trial=self.trials_done, module=module, created=bool(result.created),
             suggested_module=self._suggested, lookalikes=list(self._lookalikes),
+            later_lookalikes=later,
             n_modules=int(self.behavior.n_modules),
             reliability=[float(v) for v in np.asarray(result.reliability).ravel()],
             action_value_error=[float(v) for v in np.asarray(result.action_value_error).ravel()],
@@ -241,6 +246,14 @@ class Learner:
         self._state = -1
         self.last_summary = summary
         return summary
+
+    def _lookalikes_of(self, frames: list[np.ndarray]) -> list[int]:
+        """The modules whose units answer some frame at least ``familiar_response``,
+        best match first (section 2.4: photometric similarity)."""
+        best = [max(self.behavior_net.familiarity(x, k) for x in frames)
+                for k in range(self.behavior.n_modules)]
+        return sorted((k for k, f in enumerate(best) if f >= self.familiar_response),
+                      key=lambda k: -best[k])
 
     def _capture(self, x: np.ndarray) -> None:
         """A frame in which the object was found: keep it for B; D in capture mode."""

@@ -301,7 +301,7 @@ class BehaviorLearner(Plugin):
 
         begin_trial(suggested_module, lookalikes)   # before the first action
         repeat: a = select_action(s); <act>; observe(s, a, r, s_next, terminal)
-        result = end_trial()                   # learning happens here
+        result = end_trial(lookalikes)         # learning happens here
 
     ``state_dict`` / ``load_state_dict`` may be called between trials or within a
     trial (between ``observe`` and the next ``select_action``).
@@ -328,8 +328,9 @@ class BehaviorLearner(Plugin):
         """Record one transition of the current trial."""
         raise NotImplementedError
 
-    def end_trial(self) -> TrialResult:
-        """Assign the trial to a behaviour and learn from it."""
+    def end_trial(self, lookalikes: Sequence[int] = ()) -> TrialResult:
+        """Assign the trial to a behaviour and learn from it; ``lookalikes`` adds the
+        modules the object looked like in the trial's later frames."""
         raise NotImplementedError
 
     def state_dict(self) -> dict[str, Any]:
@@ -543,13 +544,7 @@ class MultiModuleRL(BehaviorLearner):
                 raise ValueError(f"suggested_module must be None or in 0..{self.n_modules - 1},"
                                  f" got {suggested_module!r}")
             suggested_module = int(suggested_module)
-        looks = []
-        for m in lookalikes:
-            if (isinstance(m, bool) or not isinstance(m, (int, np.integer))
-                    or not 0 <= m < self.n_modules):
-                raise ValueError(f"lookalikes must be modules in 0..{self.n_modules - 1}, "
-                                 f"got {m!r}")
-            looks.append(int(m))
+        looks = self._check_lookalikes(lookalikes)
         self._clear_trial()
         self._suggested = suggested_module
         self._lookalikes = looks
@@ -638,14 +633,25 @@ class MultiModuleRL(BehaviorLearner):
         return StepInfo(action_value_error=errors, reliability=reliability,
                         module=self._current)
 
-    def end_trial(self) -> TrialResult:
+    def end_trial(self, lookalikes: Sequence[int] = ()) -> TrialResult:
         """Assign the trial to a module, learn its transitions and re-plan (eq. 4).
 
         The most reliable module gets the trial; if every module's reliability is
         below zero, or no module has one, a new module is made for it. An empty
         trial changes nothing and reports the module it started with.
+
+        ``lookalikes`` are modules the object looked like in frames after the
+        first (the robot saw it from other sides during the trial); they join
+        those given to :meth:`begin_trial`, after them, for the choice of a
+        lookalike when no module explains the trial.
+
+        Raises:
+            RuntimeError: no trial is running.
+            ValueError: a lookalike is not an existing module.
         """
         self._require_trial("end_trial")
+        later = self._check_lookalikes(lookalikes)
+        self._lookalikes += [m for m in later if m not in self._lookalikes]
         self.in_trial = False
         n = len(self._states)
         trial_errors = self._trial_errors()
@@ -708,6 +714,16 @@ class MultiModuleRL(BehaviorLearner):
         self._trying: int | None = None  # the candidate being tried (try_lookalikes)
         self._candidates: list[int] = []  # in the order they are tried
         self._current: int | None = self.last_module
+
+    def _check_lookalikes(self, lookalikes: Sequence[int]) -> list[int]:
+        looks = []
+        for m in lookalikes:
+            if (isinstance(m, bool) or not isinstance(m, (int, np.integer))
+                    or not 0 <= m < self.n_modules):
+                raise ValueError(f"lookalikes must be modules in 0..{self.n_modules - 1}, "
+                                 f"got {m!r}")
+            looks.append(int(m))
+        return looks
 
     def _require_trial(self, what: str) -> None:
         if not self.in_trial:

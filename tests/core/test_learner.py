@@ -134,3 +134,19 @@ def test_lookalikes_are_the_modules_the_first_frame_looks_like(config):
     learner.observe_step(0, 1.4, None, True)
     summary = learner.end_trial()
     assert summary.suggested_module is None and summary.lookalikes == []
+
+
+@pytest.mark.parametrize("all_frames", [True, False])
+def test_later_lookalikes_are_the_modules_only_later_frames_look_like(config, all_frames):
+    config = dict(config, lookalikes_all_frames=all_frames)
+    learner = Learner(config, seed=0)
+    rng = np.random.default_rng(0)
+    play_trial(learner, "red", rng, round_=True)      # module 0: the red ball
+    play_trial(learner, "yellow", rng, round_=False)  # module 1
+    assert learner.behavior.n_modules == 2
+    learner.begin_trial(frame("blue", 0.0))            # the first frame looks like neither
+    learner.observe_step(1, 0.0, frame("yellow", 40.0), False)  # a later one like module 1
+    learner.observe_step(0, 1.4, None, True)
+    summary = learner.end_trial()
+    assert summary.lookalikes == []
+    assert summary.later_lookalikes == ([1] if all_frames else [])

@@ -256,3 +256,24 @@ def test_lookalikes_are_taken_in_their_photometric_order():
     learner.observe(1, MOVE, 0.0, 1, False)
     learner.observe(1, KICK, 2.5, -1, True)
     assert learner.end_trial().module == 2
+
+
+def test_lookalikes_seen_later_in_the_trial_join_those_of_the_first_frame():
+    box = module_knowing(0, 0.2)
+    box.add_transitions([1] * 3, [KICK] * 3, [0.2] * 3, [-1] * 3, [True] * 3)
+    box.plan()
+    learner = learner_with(box, module_knowing(2, 2.0))
+    learner.begin_trial(None, lookalikes=[0])      # the first frame looks like the box
+    learner.observe(1, KICK, 2.0, -1, True)         # box error 1.8; car never in state 1
+    result = learner.end_trial(lookalikes=[1, 0])   # a later frame looked like the car
+    assert not result.created and result.module == 1
+
+
+def test_bad_later_lookalikes_are_refused_and_the_trial_goes_on():
+    learner = learner_with(module_knowing(0, 0.2))
+    learner.begin_trial(None)
+    learner.observe(0, KICK, 0.2, -1, True)
+    with pytest.raises(ValueError, match="lookalikes"):
+        learner.end_trial(lookalikes=[3])
+    assert learner.in_trial
+    assert learner.end_trial().module == 0
