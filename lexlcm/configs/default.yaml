@@ -31,9 +31,10 @@ learner:
   # - unfamiliar_epsilon: an object that looks like nothing learnt is explored at random.
   # With the three, 4 modules on all 5 seeds (before: 4 of 5) and the Hebbian bijection
   # on 3 of 5 (before: 1 of 5).
-  # - untried_lookalikes: a trial no module explains goes to a lookalike module that is
-  #   contradicted only on pairs it never tried (Q = 0 there), not to a new module (without:
-  #   the car's second module when its module first kicks in a new pose).
+  # - untried_lookalikes: a trial no module explains goes to a lookalike module that
+  #   explains it when its Q on pairs it never tried is bounded only by its value range,
+  #   not to a new module (without: a second car module when the car's module first
+  #   kicks in a new pose).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:

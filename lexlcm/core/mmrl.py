@@ -395,8 +395,8 @@ class MultiModuleRL(BehaviorLearner):
             reward they promise (``max Q``), each while the trial does not
             contradict it; then the gate decides as usual.
         untried_lookalikes: a trial that no module explains goes to the first
-            lookalike that nothing it has learnt contradicts: its eq. (7) errors on
-            the pairs it never tried (``Q = 0`` there) are no evidence against it.
+            lookalike that explains it when its Q on the pairs it never tried
+            (``Q = 0`` by eq. (4)) is only bounded by the range of its learnt values.
             Without this only a lookalike never in the trial's states takes it.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
@@ -438,9 +438,9 @@ class MultiModuleRL(BehaviorLearner):
                                 "reward they promise, each while the trial does not "
                                 "contradict it"),
         "untried_lookalikes": Param(bool, False, "a trial no module explains goes to the "
-                                    "first lookalike not contradicted on any pair it has "
-                                    "tried (pairs it never tried are no evidence against "
-                                    "it), instead of to a new module"),
+                                    "first lookalike that explains it when its values on "
+                                    "pairs it never tried are only bounded by the range of "
+                                    "its learnt values, instead of to a new module"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -672,10 +672,11 @@ class MultiModuleRL(BehaviorLearner):
         if created:
             # No module explains the trial. A module that looks like the object but
             # was never in these states is not contradicted: it takes the trial
-            # (with untried_lookalikes, also one contradicted only on pairs it
-            # never tried: a car's module that never kicked in this pose).
+            # (with untried_lookalikes, also one whose value range covers what it
+            # saw on pairs it never tried: a car's module that never kicked in
+            # this pose).
             for m in self._lookalikes:
-                r = self._tried_reliability(m) if self.untried_lookalikes else reliability[m]
+                r = self._lookalike_reliability(m) if self.untried_lookalikes else reliability[m]
                 if np.isnan(r) or (self.untried_lookalikes and r >= 0.0):
                     best, created = m, False
                     break
@@ -788,12 +789,27 @@ class MultiModuleRL(BehaviorLearner):
             out = np.maximum(out, mean)
         return np.where(np.isfinite(out), out, np.nan)
 
-    def _tried_reliability(self, m: int) -> float:
-        """Eq. (6) of module ``m`` over the trial's pairs that ``m`` has tried (nan: none)."""
-        visits = self.modules[m].visits
-        tried = np.array([visits[s, a] > 0 for s, a in zip(self._states, self._actions)])
+    def _lookalike_reliability(self, m: int) -> float:
+        """Eq. (6) of module ``m`` over the trial, its never-tried pairs bounded by its range.
+
+        On a pair it has tried, a transition's error is the usual one. On a pair it
+        never tried, eq. (4) gives ``Q = 0``, but the module has no notion of the
+        pair: its Q there is only taken to lie within the range of the module's
+        learnt values, and the error is the target's distance from that range. A
+        car's module that never kicked in a pose explains a roll there; a box's
+        module, whose values stay below 0.5, does not.
+        """
+        module = self.modules[m]
+        visits = module.visits
+        tried = visits > 0
+        lo = min(0.0, float(module.q[tried].min())) if tried.any() else 0.0
+        hi = max(0.0, float(module.q[tried].max())) if tried.any() else 0.0
         errors = np.vstack(self._errors)[:, m].copy()
-        errors[~tried] = np.nan
+        for t, (s, a) in enumerate(zip(self._states, self._actions)):
+            if visits[s].sum() > 0 and visits[s, a] == 0:
+                v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
+                target = self._rewards[t] + self.gamma * v
+                errors[t] = max(target - hi, lo - target, 0.0)
         return float(self.dq_threshold - self._aggregate(errors[:, None])[0])
 
     def _reliability(self, trial_errors: np.ndarray) -> np.ndarray:

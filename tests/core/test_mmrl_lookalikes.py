@@ -187,7 +187,7 @@ def test_an_unfamiliar_object_is_tried_with_every_behaviour_by_promise():
     assert learner.end_trial().module == 0
 
 
-# --- untried_lookalikes: the pairs a lookalike never tried are no evidence against it
+# --- untried_lookalikes: on pairs a lookalike never tried only its value range counts
 MOVE = 1
 
 
@@ -199,7 +199,7 @@ def car_module_that_never_kicked_in_state_1() -> LearningModule:
     return car
 
 
-def test_a_lookalike_contradicted_only_on_an_untried_pair_takes_the_trial():
+def test_a_lookalike_whose_range_covers_an_untried_pair_takes_the_trial():
     car = car_module_that_never_kicked_in_state_1()
     # Q(1, move) = 0 + 0.3 * V(2) = 0.3 * 2.0 = 0.6; Q(1, kick) = 0 (never tried)
     assert car.q[1, MOVE] == pytest.approx(0.6)
@@ -211,8 +211,9 @@ def test_a_lookalike_contradicted_only_on_an_untried_pair_takes_the_trial():
     # box: |2.5 - 0.2| = 2.3; car: |2.5 - 0| = 2.5 on the untried pair
     assert info.reliability[0] == pytest.approx(1.0 - 2.3)
     assert info.reliability[1] == pytest.approx(1.0 - 2.5)
-    # on the pair it tried alone the car module is within the threshold: 1 - 0.42
-    assert learner._tried_reliability(1) == pytest.approx(1.0 - 0.42)
+    # the car's values range over [0, 2.0]: the roll's target 2.5 is 0.5 above it,
+    # and the move's error is 0.42, so the lookalike reliability is 1 - 0.5
+    assert learner._lookalike_reliability(1) == pytest.approx(1.0 - 0.5)
     result = learner.end_trial()
     assert not result.created and result.module == 1
     assert learner.modules[1].visits[1, KICK] == 1
@@ -233,9 +234,24 @@ def test_a_lookalike_contradicted_on_a_pair_it_tried_makes_a_new_module():
     learner.begin_trial(None, lookalikes=[1, 0])
     learner.observe(2, KICK, 0.1, -1, True)  # a slide where the car rolled: error 1.9
     learner.observe(1, KICK, 2.5, -1, True)
-    assert learner._tried_reliability(1) == pytest.approx(1.0 - 1.9)
+    assert learner._lookalike_reliability(1) == pytest.approx(1.0 - 1.9)
     result = learner.end_trial()
     assert result.created and result.module == 2
+
+
+def test_a_lookalike_whose_values_stay_low_is_contradicted_on_an_untried_pair():
+    # a box's module: slides of 0.2 in state 0, and it has circled through state 1
+    box = module_knowing(0, 0.2)
+    box.add_transitions([1] * 3, [MOVE] * 3, [0.0] * 3, [0] * 3, [False] * 3)
+    box.plan()
+    # Q(1, move) = 0.3 * 0.2 = 0.06: its values range over [0, 0.2]
+    assert box.q[1, MOVE] == pytest.approx(0.06)
+    learner = learner_with(box, untried_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[0])
+    learner.observe(1, KICK, 2.5, -1, True)   # a car's roll where the box never kicked
+    assert learner._lookalike_reliability(0) == pytest.approx(1.0 - (2.5 - 0.2))
+    result = learner.end_trial()
+    assert result.created and result.module == 1
 
 
 def test_a_module_that_is_no_lookalike_does_not_take_the_trial_through_untried_pairs():
