@@ -35,8 +35,12 @@ learner:
   #   explains it when its Q on pairs it never tried is bounded only by its value range,
   #   not to a new module (without: a second car module when the car's module first
   #   kicks in a new pose).
+  # - trial_error transition_max: every transition of a trial must be predicted (eq. 6 per
+  #   step); the mean per pair let the box's module explain a car's roll in a pose where
+  #   the car also slid twice in the same trial.
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
-             try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true}
+             try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
+             trial_error: transition_max}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

@@ -384,6 +384,9 @@ class MultiModuleRL(BehaviorLearner):
             has no evidence at all in the trial gets reliability 0 instead of none.
         lenient_all: every module, not only the suggested one, is judged with the
             value-range bound where its values are learnt fewer than ``min_visits`` times.
+        trial_error: ``pair_mean`` (the largest over the trial's state-action pairs
+            of the mean error on the pair) or ``transition_max`` (the largest over
+            its transitions: every transition must be predicted, eq. (6) per step).
         spread_tolerance: a transition's eq. (7) error counts only beyond the
             standard deviation of the module's own targets for the pair
             (:attr:`LearningModule.target_spread`): a pose in which the object
@@ -429,6 +432,10 @@ class MultiModuleRL(BehaviorLearner):
         "lenient_all": Param(bool, False, "every module, not only the suggested one, gets the "
                              "immature-value leniency (values learnt fewer than min_visits "
                              "times are bounded by the module's value range)"),
+        "trial_error": Param(str, "pair_mean", "a trial's action value error: the largest "
+                             "over its state-action pairs of the mean eq. (7) error on the "
+                             "pair, or the largest over its transitions",
+                             choices=("pair_mean", "transition_max")),
         "spread_tolerance": Param(bool, False, "eq. (7) errors are counted beyond the spread "
                                   "(standard deviation) of the module's own targets for the "
                                   "pair: a pose whose outcome varies is not evidence against "
@@ -454,6 +461,7 @@ class MultiModuleRL(BehaviorLearner):
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
                  keep_suggested: bool = True, try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
+                 trial_error: str = "pair_mean",
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
@@ -469,6 +477,7 @@ class MultiModuleRL(BehaviorLearner):
         self.try_lookalikes = try_lookalikes
         self.spread_tolerance = spread_tolerance
         self.untried_lookalikes = untried_lookalikes
+        self.trial_error = trial_error
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
         self.vi_max_iterations = vi_max_iterations
@@ -777,7 +786,12 @@ class MultiModuleRL(BehaviorLearner):
         return self._aggregate(np.vstack(self._errors))
 
     def _aggregate(self, errors: np.ndarray) -> np.ndarray:
-        """Largest per-pair mean of ``errors`` ``(T, M)`` over the trial's pairs."""
+        """The trial error of ``errors`` ``(T, M)``: the largest per-pair mean over the
+        trial's pairs (``pair_mean``) or the largest over its transitions
+        (``transition_max``); nan for a module without any."""
+        if self.trial_error == "transition_max":
+            out = np.max(np.where(np.isnan(errors), -np.inf, errors), axis=0)
+            return np.where(np.isfinite(out), out, np.nan)
         pairs = np.asarray(self._states) * self.n_actions + np.asarray(self._actions)
         out = np.full(errors.shape[1], -np.inf)
         for p in np.unique(pairs):

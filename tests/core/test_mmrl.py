@@ -279,6 +279,34 @@ def test_reliability_over_a_trial_is_the_worst_pair_mean():
     assert learner.trial_reliability()[0] == pytest.approx(0.0, abs=1e-9)
 
 
+def test_with_transition_max_the_trial_error_is_the_worst_transition():
+    learner = learner_with(hand_module(), trial_error="transition_max")
+    learner.begin_trial(None)
+    learner.observe(0, 0, 1.5, 1, False)   # error 162.5/289
+    learner.observe(0, 0, 3.5, 1, False)   # 415.5/289: the worst, no longer averaged away
+    learner.observe(1, 0, 3.0, -1, True)   # 187/289
+    assert learner.trial_reliability()[0] == pytest.approx(1.0 - 415.5 / 289, abs=1e-9)
+
+
+def test_a_roll_among_slides_of_one_pair_contradicts_a_slide_module_only_with_the_max():
+    # a box's module: a kick in state 0 slides 0.1 (Q = 0.1; terminal for simplicity)
+    def slide_module() -> LearningModule:
+        module = LearningModule(2, 2, gamma=GAMMA)
+        module.add_transitions([0] * 3, [0] * 3, [0.1] * 3, [-1] * 3, [True] * 3)
+        module.plan()
+        return module
+
+    results = {}
+    for mode in ("pair_mean", "transition_max"):
+        learner = learner_with(slide_module(), trial_error=mode)
+        learner.begin_trial(None)
+        for reward in (0.1, 0.1, 2.2):   # errors 0, 0, 2.1 on the same pair
+            learner.observe(0, 0, reward, -1, True)
+        results[mode] = learner.trial_reliability()[0]
+    assert results["pair_mean"] == pytest.approx(1.0 - 2.1 / 3)   # explained: 0.3
+    assert results["transition_max"] == pytest.approx(1.0 - 2.1)  # contradicted: -1.1
+
+
 def test_suggested_immature_module_gets_value_range_leniency():
     learner = learner_with(hand_module(), min_visits=3)
     learner.begin_trial(0)
