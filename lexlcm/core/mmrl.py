@@ -399,8 +399,10 @@ class MultiModuleRL(BehaviorLearner):
             contradict it; then the gate decides as usual.
         untried_lookalikes: a trial that no module explains goes to the first
             lookalike that explains it when its Q on the pairs it never tried
-            (``Q = 0`` by eq. (4)) is only bounded by the range of its learnt values.
-            Without this only a lookalike never in the trial's states takes it.
+            (``Q = 0`` by eq. (4)) is only bounded by the range of its learnt values,
+            and its error is the largest mean per pair whatever ``trial_error`` is
+            (a new behaviour needs more than one outlier). Without this only a
+            lookalike never in the trial's states takes it.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -445,9 +447,10 @@ class MultiModuleRL(BehaviorLearner):
                                 "reward they promise, each while the trial does not "
                                 "contradict it"),
         "untried_lookalikes": Param(bool, False, "a trial no module explains goes to the "
-                                    "first lookalike that explains it when its values on "
-                                    "pairs it never tried are only bounded by the range of "
-                                    "its learnt values, instead of to a new module"),
+                                    "first lookalike that explains it (mean error per pair) "
+                                    "when its values on pairs it never tried are only "
+                                    "bounded by the range of its learnt values, instead of "
+                                    "to a new module"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -785,11 +788,11 @@ class MultiModuleRL(BehaviorLearner):
             return np.full(self.n_modules, np.nan)
         return self._aggregate(np.vstack(self._errors))
 
-    def _aggregate(self, errors: np.ndarray) -> np.ndarray:
+    def _aggregate(self, errors: np.ndarray, mode: str | None = None) -> np.ndarray:
         """The trial error of ``errors`` ``(T, M)``: the largest per-pair mean over the
         trial's pairs (``pair_mean``) or the largest over its transitions
         (``transition_max``); nan for a module without any."""
-        if self.trial_error == "transition_max":
+        if (mode or self.trial_error) == "transition_max":
             out = np.max(np.where(np.isnan(errors), -np.inf, errors), axis=0)
             return np.where(np.isfinite(out), out, np.nan)
         pairs = np.asarray(self._states) * self.n_actions + np.asarray(self._actions)
@@ -804,7 +807,8 @@ class MultiModuleRL(BehaviorLearner):
         return np.where(np.isfinite(out), out, np.nan)
 
     def _lookalike_reliability(self, m: int) -> float:
-        """Eq. (6) of module ``m`` over the trial, its never-tried pairs bounded by its range.
+        """Eq. (6) of module ``m`` over the trial, its never-tried pairs bounded by its range,
+        aggregated by the mean per pair (``pair_mean``).
 
         On a pair it has tried, a transition's error is the usual one. On a pair it
         never tried, eq. (4) gives ``Q = 0``, but the module has no notion of the
@@ -824,7 +828,7 @@ class MultiModuleRL(BehaviorLearner):
                 v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
                 target = self._rewards[t] + self.gamma * v
                 errors[t] = max(target - hi, lo - target, 0.0)
-        return float(self.dq_threshold - self._aggregate(errors[:, None])[0])
+        return float(self.dq_threshold - self._aggregate(errors[:, None], "pair_mean")[0])
 
     def _reliability(self, trial_errors: np.ndarray) -> np.ndarray:
         """Eq. (6) per module; a young suggested module without evidence gets 0."""

@@ -293,3 +293,31 @@ def test_bad_later_lookalikes_are_refused_and_the_trial_goes_on():
         learner.end_trial(lookalikes=[3])
     assert learner.in_trial
     assert learner.end_trial().module == 0
+
+
+# --- with trial_error transition_max, a new behaviour needs more: the lookalike rule
+# judges a lookalike by its mean error per pair
+def test_one_outlier_does_not_make_a_new_module_for_a_lookalike():
+    car = module_knowing(0, 0.1)  # Q(0, kick) = 0.1
+    trial = [(0, KICK, 0.1, -1, True), (0, KICK, 1.14, -1, True)]  # errors 0 and 1.04
+
+    def run(lookalikes):
+        learner = learner_with(car_copy(car), untried_lookalikes=True,
+                               trial_error="transition_max")
+        learner.begin_trial(None, lookalikes=lookalikes)
+        for step in trial:
+            learner.observe(*step)
+        assert learner.trial_reliability()[0] == pytest.approx(1.0 - 1.04)  # contradicted
+        assert learner._lookalike_reliability(0) == pytest.approx(1.0 - 1.04 / 2)
+        return learner.end_trial()
+
+    kept = run([0])
+    assert not kept.created and kept.module == 0
+    made = run([])  # the same trial of an object that looks like nothing learnt
+    assert made.created and made.module == 1
+
+
+def car_copy(module: LearningModule) -> LearningModule:
+    copy = LearningModule(module.n_states, module.n_actions, gamma=GAMMA)
+    copy.load_state_dict(module.state_dict())
+    return copy
