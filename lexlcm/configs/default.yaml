@@ -32,12 +32,14 @@ learner:
   # With the three, 4 modules on all 5 seeds (before: 4 of 5) and the Hebbian bijection
   # on 3 of 5 (before: 1 of 5).
   # - untried_lookalikes: a trial no module explains goes to a lookalike module that
-  #   explains it when its Q on pairs it never tried is bounded only by its value range,
-  #   not to a new module (without: a second car module when the car's module first
-  #   kicks in a new pose).
+  #   explains it (mean error per pair) when its Q on pairs it never tried is bounded
+  #   only by its value range, not to a new module (without: a second car module when
+  #   the car's module first kicks in a new pose).
   # - trial_error transition_max: every transition of a trial must be predicted (eq. 6 per
   #   step); the mean per pair let the box's module explain a car's roll in a pose where
   #   the car also slid twice in the same trial.
+  # With all of them (session 3, with the world's 0.33 m circling): 4 modules, every
+  # consistency >= 0.9 and the Hebbian bijection on seeds 0-9.
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max}
