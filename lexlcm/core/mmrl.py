@@ -247,6 +247,13 @@ class LearningModule:
         """Eq. (5): ``argmax_a Q(s, a)`` per state (ties to the lowest action), ``(S,)``."""
         return self.q.argmax(axis=1)
 
+    def value_range(self) -> tuple[float, float]:
+        """``(lo, hi)``: the range of Q over the pairs tried, widened to include 0."""
+        tried = self.visits > 0
+        if not tried.any():
+            return 0.0, 0.0
+        return min(0.0, float(self.q[tried].min())), max(0.0, float(self.q[tried].max()))
+
     def action_value_errors(self, states, actions, rewards, next_states, terminals) -> np.ndarray:
         """Eq. (7), ``|r + gamma max_a' Q(s', a') - Q(s, a)|``, per transition ``(T,)``.
 
@@ -766,9 +773,7 @@ class MultiModuleRL(BehaviorLearner):
             return abs(r + self.gamma * v - module.q[s, a])  # eq. (7), planner's values
         # The suggested module while immature: a value it has not learnt well
         # enough is only bounded by the range of its values.
-        tried = visits > 0
-        lo = min(0.0, float(module.q[tried].min()))
-        hi = max(0.0, float(module.q[tried].max()))
+        lo, hi = module.value_range()
         if visits[s, a] >= self.min_visits:
             q_lo = q_hi = module.q[s, a]
         else:
@@ -819,9 +824,7 @@ class MultiModuleRL(BehaviorLearner):
         """
         module = self.modules[m]
         visits = module.visits
-        tried = visits > 0
-        lo = min(0.0, float(module.q[tried].min())) if tried.any() else 0.0
-        hi = max(0.0, float(module.q[tried].max())) if tried.any() else 0.0
+        lo, hi = module.value_range()
         errors = np.vstack(self._errors)[:, m].copy()
         for t, (s, a) in enumerate(zip(self._states, self._actions)):
             if visits[s].sum() > 0 and visits[s, a] == 0:
