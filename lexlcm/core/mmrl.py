@@ -383,6 +383,14 @@ class MultiModuleRL(BehaviorLearner):
             (``None``: ``epsilon``). A novel object is explored, not handled as the
             last object was.
         action_selection: ``epsilon_greedy`` or ``most_discriminative``.
+        identify_unfamiliar: in a trial without a suggested module, while two or
+            more modules are plausible, act to tell them apart: plan (value
+            iteration over the plausible modules' pooled transition model, decay
+            ``identify_gamma``) towards the state-action pairs whose reward
+            predictions, eq. (3), differ most among them, e.g. circle a car until it is seen end-on and
+            kick it, where a car rolls and a box slides. Otherwise (one plausible
+            module, or no pair tells them apart) the action is chosen as usual.
+        identify_gamma: decay of that plan per step.
         explore_untried: the non-random choice in a state where the acting module
             has untried actions is one of those (ties broken at random).
         min_visits: visits below which the suggested module's value of a pair or
@@ -433,6 +441,11 @@ class MultiModuleRL(BehaviorLearner):
                                     low=0.0, high=1.0, nullable=True),
         "action_selection": Param(str, "epsilon_greedy", "how the non-random action is chosen",
                                   choices=("epsilon_greedy", "most_discriminative")),
+        "identify_unfamiliar": Param(bool, False, "in a trial without a suggested module, "
+                                     "while several modules are plausible, plan towards the "
+                                     "pairs whose reward predictions differ most among them"),
+        "identify_gamma": Param(float, 0.7, "decay per step of the identification plan",
+                                low=0.0, high=1.0, high_open=True),
         "explore_untried": Param(bool, True, "prefer actions the acting module never tried"),
         "min_visits": Param(int, 3, "visits before the suggested module's values are trusted",
                             low=1),
@@ -468,6 +481,7 @@ class MultiModuleRL(BehaviorLearner):
     def __init__(self, *, gamma: float = 0.3, dq_threshold: float = 1.0, epsilon: float = 0.2,
                  unfamiliar_epsilon: float | None = None,
                  action_selection: str = "epsilon_greedy", explore_untried: bool = True,
+                 identify_unfamiliar: bool = False, identify_gamma: float = 0.7,
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
                  keep_suggested: bool = True, try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
@@ -481,6 +495,8 @@ class MultiModuleRL(BehaviorLearner):
         self.unfamiliar_epsilon = unfamiliar_epsilon
         self.action_selection = action_selection
         self.explore_untried = explore_untried
+        self.identify_unfamiliar = identify_unfamiliar
+        self.identify_gamma = identify_gamma
         self.min_visits = min_visits
         self.grace_trials = grace_trials
         self.keep_suggested = keep_suggested
@@ -595,6 +611,9 @@ class MultiModuleRL(BehaviorLearner):
         max - min of ``Q_m(s, a)`` among plausible modules that have tried (s, a)).
         Otherwise it is an action the gated module never tried in ``state`` (with
         ``explore_untried``) or its greedy action, eq. (5); ties are broken at random.
+        With ``identify_unfamiliar``, in a trial without a suggested module and
+        before any of that, the action of the identification plan
+        (:meth:`identification_values`) while it has one.
         """
         self._require_trial("select_action")
         if isinstance(state, bool) or not isinstance(state, (int, np.integer)) \
@@ -603,6 +622,10 @@ class MultiModuleRL(BehaviorLearner):
         epsilon = self.epsilon
         if self._suggested is None and self.unfamiliar_epsilon is not None:
             epsilon = self.unfamiliar_epsilon
+        if self.identify_unfamiliar and self._suggested is None:
+            action = self._identifying_action(int(state))
+            if action is not None:
+                return action
         if self._current is None or self.rng.random() < epsilon:
             return int(self.rng.integers(self.n_actions))
         if self.action_selection == "most_discriminative":
@@ -852,6 +875,73 @@ class MultiModuleRL(BehaviorLearner):
         if current is not None and r[current] >= best - _TIE:
             return current
         return int(np.flatnonzero(r >= best - _TIE)[0])
+
+    def _plausible_modules(self) -> np.ndarray:
+        """Modules the running trial has not contradicted (all of them before any evidence)."""
+        if not self._errors:
+            return np.arange(self.n_modules)
+        reliability = self._reliability(self._trial_errors())
+        return np.flatnonzero(~np.isnan(reliability) & (reliability >= 0.0))
+
+    def identification_values(self, plausible: Sequence[int]) -> np.ndarray:
+        """``(S, A)`` values of the identification plan among ``plausible`` modules.
+
+        The immediate value of a pair is how much the modules' reward predictions
+        of eq. (3) differ there, ``max_m R_m(s, a) - min_m R_m(s, a)`` over the
+        plausible modules that have tried it (0 where fewer than two have): what a
+        transition's eq. (7) error can tell apart beyond the values of the states
+        it leads to. (Their Q would differ on every move around the object too,
+        by the discounted value of where it leads, and the plan would circle for
+        ever.) Moves between states follow the object in view: the pooled
+        transition model of those modules,
+        ``sum_m N_m(s, a, .) / sum_m n_m(s, a)``, counts as one observation of each
+        pair, and every transition of the running trial as one more (how the
+        objects turn when circled differs with their shape, and a plan that
+        trusts the pool alone can circle back and forth for ever). A pair the
+        running trial has already tried has no spread left. Losing the object ends
+        the plan (value 0), and ``Q_id(s, a) = spread(s, a) +
+        identify_gamma * sum_s' P(s'|s, a) max_a' Q_id(s', a')`` is solved by value
+        iteration.
+        """
+        mods = [self.modules[int(m)] for m in plausible]
+        s_n, a_n = self.n_states, self.n_actions
+        spread = np.zeros((s_n, a_n))
+        if len(mods) >= 2:
+            r_hat = np.stack([m.r_hat for m in mods])
+            tried = np.stack([m.visits > 0 for m in mods])
+            hi = np.where(tried, r_hat, -np.inf).max(axis=0)
+            lo = np.where(tried, r_hat, np.inf).min(axis=0)
+            spread = np.where(tried.sum(axis=0) >= 2, hi - lo, 0.0)
+            # what the running trial has already tried has told what it could
+            spread[self._states, self._actions] = 0.0
+        pooled = sum((m.transition_counts for m in mods), np.zeros((s_n, a_n, s_n + 1)))
+        n = pooled.sum(axis=2, keepdims=True)
+        counts = np.divide(pooled, n, out=np.zeros_like(pooled), where=n > 0)
+        for s, a, s2 in zip(self._states, self._actions, self._next_states):
+            counts[s, a, s_n if s2 < 0 else s2] += 1.0
+        n = counts.sum(axis=2, keepdims=True)
+        p_next = np.divide(counts[:, :, :s_n], n, out=np.zeros((s_n, a_n, s_n)), where=n > 0)
+        values = spread.copy()
+        for _ in range(self.vi_max_iterations):
+            new = spread + self.identify_gamma * p_next @ values.max(axis=1)
+            done = np.abs(new - values).max() <= self.vi_tolerance
+            values = new
+            if done:
+                break
+        return values
+
+    def _identifying_action(self, state: int) -> int | None:
+        """The action of the identification plan in ``state`` (None: nothing to tell apart)."""
+        plausible = self._plausible_modules()
+        if len(plausible) < 2:
+            return None
+        row = self.identification_values(plausible)[state].copy()
+        # never the same move twice in a state: the plan that did not get there is
+        # given up rather than followed round in circles
+        row[[a for s, a in zip(self._states, self._actions) if s == state]] = -np.inf
+        if row.max() <= _TIE:
+            return None
+        return self._pick(np.flatnonzero(row >= row.max() - _TIE))
 
     def _most_discriminative_action(self, state: int) -> int | None:
         """The action whose predicted value Q_m(s, a) differs most among plausible modules."""
