@@ -244,7 +244,7 @@ def build_object(spec: ObjectSpec, x: float, y: float, yaw: float, *, client: in
                                            rgbaColor=[*spec.colors["wheels"], 1.0],
                                            specularColor=_NO_SPECULAR, physicsClientId=client)
         dx = s["wheelbase"] / 2
-        dy = s["width"] / 2 + w_w / 2 + 0.002
+        dy = s["track"] / 2
         dz = r_w - _rest_height(spec)
         positions = [[dx, dy, dz], [dx, -dy, dz], [-dx, dy, dz], [-dx, -dy, dz]]
         body = p.createMultiBody(

@@ -28,7 +28,7 @@ sphere     radius                                       body
 box        length, width, height (length = long axis)   body
 cylinder   radius, length (lying; length = long axis)   side, caps
 car        length, width, height (body), wheel_radius,  body, wheels
-           wheel_width, wheelbase (optional)
+           wheel_width, wheelbase and track (optional)
 =========  ===========================================  ==================
 
 Stripes are optional on every shape: bands around the long axis (sphere, box,
@@ -94,7 +94,11 @@ SHAPES: dict[str, tuple[dict[str, Param], tuple[str, ...]]] = {
              "wheel_radius": Param(float, REQUIRED, "metres", **_POSITIVE_LENGTH),
              "wheel_width": Param(float, REQUIRED, "metres", **_POSITIVE_LENGTH),
              "wheelbase": Param(float, None, "axle distance, metres (default 0.7 x length)",
-                                nullable=True, **_POSITIVE_LENGTH)}, ("body", "wheels")),
+                                nullable=True, **_POSITIVE_LENGTH),
+             "track": Param(float, None, "distance between the left and right wheels' "
+                            "centres, metres (default: the wheels outside the body, width + "
+                            "wheel_width + 4 mm; less than width - wheel_width puts them under "
+                            "it)", nullable=True, **_POSITIVE_LENGTH)}, ("body", "wheels")),
 }
 
 _STRIPE_PARAMS: dict[str, Param] = {
@@ -317,6 +321,14 @@ def _check_geometry(shape: str, sizes: dict[str, Any], *, key_path: str, source:
     if shape == "car":
         if sizes["wheelbase"] is None:
             sizes["wheelbase"] = round(0.7 * sizes["length"], 6)
+        if sizes["track"] is None:
+            # twice the wheels' offset from the centre line, the body's half width +
+            # half a wheel + 2 mm (exactly: a world built before track existed is unchanged)
+            sizes["track"] = 2 * (sizes["width"] / 2 + sizes["wheel_width"] / 2 + 0.002)
+        if sizes["track"] < sizes["wheel_width"]:
+            raise ConfigError(f"the wheels overlap: track must be >= wheel_width "
+                              f"({sizes['wheel_width']:g}), got {sizes['track']:g}",
+                              source=source, key_path=f"{key_path}.track")
         if sizes["wheelbase"] + 2 * sizes["wheel_radius"] > 1.5 * sizes["length"]:
             raise ConfigError(f"wheels stick out too far: wheelbase + 2 x wheel_radius must be "
                               f"<= 1.5 x length ({1.5 * sizes['length']:g}), got "

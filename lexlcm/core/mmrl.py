@@ -393,6 +393,9 @@ class MultiModuleRL(BehaviorLearner):
         identify_gamma: decay of that plan per step.
         explore_untried: the non-random choice in a state where the acting module
             has untried actions is one of those (ties broken at random).
+        explore_visits: for ``explore_untried``, an action counts as untried in a
+            state until the acting module has tried it this many times there (1:
+            never tried).
         min_visits: visits below which the suggested module's value of a pair or
             state is treated as unknown (bounded by its value range).
         grace_trials: a suggested module that has learnt fewer trials than this and
@@ -447,6 +450,9 @@ class MultiModuleRL(BehaviorLearner):
         "identify_gamma": Param(float, 0.7, "decay per step of the identification plan",
                                 low=0.0, high=1.0, high_open=True),
         "explore_untried": Param(bool, True, "prefer actions the acting module never tried"),
+        "explore_visits": Param(int, 1, "with explore_untried, an action is untried until the "
+                                "acting module has tried it this many times in the state",
+                                low=1),
         "min_visits": Param(int, 3, "visits before the suggested module's values are trusted",
                             low=1),
         "grace_trials": Param(int, 3, "trials a module has learnt before the lack of evidence "
@@ -482,6 +488,7 @@ class MultiModuleRL(BehaviorLearner):
                  unfamiliar_epsilon: float | None = None,
                  action_selection: str = "epsilon_greedy", explore_untried: bool = True,
                  identify_unfamiliar: bool = False, identify_gamma: float = 0.7,
+                 explore_visits: int = 1,
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
                  keep_suggested: bool = True, try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
@@ -495,6 +502,7 @@ class MultiModuleRL(BehaviorLearner):
         self.unfamiliar_epsilon = unfamiliar_epsilon
         self.action_selection = action_selection
         self.explore_untried = explore_untried
+        self.explore_visits = explore_visits
         self.identify_unfamiliar = identify_unfamiliar
         self.identify_gamma = identify_gamma
         self.min_visits = min_visits
@@ -609,8 +617,9 @@ class MultiModuleRL(BehaviorLearner):
         more modules are still plausible (reliability >= 0, or no transition yet),
         it is the action over which those modules' Q values differ most (largest
         max - min of ``Q_m(s, a)`` among plausible modules that have tried (s, a)).
-        Otherwise it is an action the gated module never tried in ``state`` (with
-        ``explore_untried``) or its greedy action, eq. (5); ties are broken at random.
+        Otherwise it is an action the gated module has tried fewer than
+        ``explore_visits`` times in ``state`` (with ``explore_untried``) or its
+        greedy action, eq. (5); ties are broken at random.
         With ``identify_unfamiliar``, in a trial without a suggested module and
         before any of that, the action of the identification plan
         (:meth:`identification_values`) while it has one.
@@ -634,7 +643,7 @@ class MultiModuleRL(BehaviorLearner):
                 return action
         module = self.modules[self._current]
         if self.explore_untried:
-            untried = np.flatnonzero(module.visits[state] == 0)
+            untried = np.flatnonzero(module.visits[state] < self.explore_visits)
             if len(untried):
                 return self._pick(untried)
         q_row = module.q[state]

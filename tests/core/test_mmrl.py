@@ -649,3 +649,21 @@ def test_lenient_all_bounds_rarely_learnt_values_of_every_module(lenient_all, ex
     rl.begin_trial(1)                    # the other module is the suggested one
     info = rl.observe(0, 0, 0.7, -1, True)
     assert info.action_value_error[0] == pytest.approx(expected, abs=1e-12)
+
+
+@pytest.mark.parametrize("explore_visits, expected", [(1, {1}), (3, {0}), (4, {0, 1})])
+def test_explore_visits_counts_an_action_untried_until_tried_that_often(explore_visits,
+                                                                         expected):
+    # State 0: the kick (action 0) was tried once and is worth 0; the move (action 1),
+    # tried 3 times, leads to state 1, where a kick is worth 1.0: Q(0, 1) = 0.3 > 0.
+    module = LearningModule(2, 2, gamma=GAMMA)
+    module.add_transitions([0, 0, 0, 0, 1, 1, 1], [0, 1, 1, 1, 0, 0, 0],
+                           [0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0], [-1, 1, 1, 1, -1, -1, -1],
+                           [True, False, False, False, True, True, True])
+    module.plan()
+    assert module.q[0, 1] == pytest.approx(0.3) and module.q[0, 0] == 0.0
+    rl = MultiModuleRL(n_states=2, n_actions=2, seed=0, epsilon=0.0,
+                       explore_visits=explore_visits)
+    rl.modules.append(module)
+    rl.begin_trial(0)
+    assert {rl.select_action(0) for _ in range(50)} == expected

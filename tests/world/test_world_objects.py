@@ -2,9 +2,11 @@
 
 from pathlib import Path
 
+import pybullet as p
 import pytest
 import yaml
 
+from bullet_world.bodies import build_object
 from bullet_world.object_set import DEFAULT_OBJECTS_PATH, ObjectSet, load_objects
 from lexlcm.errors import ConfigError
 
@@ -28,6 +30,22 @@ def test_shipped_set_has_the_papers_eight_objects():
     assert objects.labels == ["ball", "box", "cylinder", "car"]
     assert [o.shape for o in objects][:4] == ["sphere", "box", "cylinder", "car"]
     assert objects["car"].sizes["wheelbase"] == pytest.approx(0.7 * 0.24)
+    # no track given: the wheels outside the body, 2 mm clear of it
+    assert objects["car"].sizes["track"] == pytest.approx(0.11 + 0.02 + 0.004)
+
+
+def test_track_places_the_wheels(tmp_path):
+    raw = _shipped()
+    raw["objects"][3]["track"] = 0.082  # under the 0.11 m body
+    car = load_objects(_write(tmp_path, raw))["car"]
+    client = p.connect(p.DIRECT)
+    try:
+        body = build_object(car, 0.0, 0.0, 0.0, client=client)
+        offsets = sorted(p.getJointInfo(body.body, j, physicsClientId=client)[14][1]
+                         for j in body.wheel_joints)
+    finally:
+        p.disconnect(client)
+    assert offsets == pytest.approx([-0.041, -0.041, 0.041, 0.041])
 
 
 def test_to_dict_round_trips():
@@ -63,10 +81,11 @@ def test_shipped_file_is_named_relative_to_the_package():
      "3 numbers in [0, 1]"),
     (lambda o: o[4]["stripes"].update(count=0), "objects[4].stripes.count", "[1, 8]"),
     (lambda o: o[3].update(wheelbase=0.5), "objects[3].wheelbase", "stick out"),
+    (lambda o: o[3].update(track=0.01), "objects[3].track", "the wheels overlap"),
     (lambda o: o[0].update(role="test"), "objects[0].role", "'training'"),
 ], ids=["duplicate-name", "unknown-shape", "missing-size", "size-not-a-number",
         "misspelt-key", "missing-colour", "unknown-colour-part", "colour-out-of-range",
-        "stripe-count", "car-geometry", "role"])
+        "stripe-count", "car-geometry", "car-track", "role"])
 def test_each_mistake_names_its_key_path(tmp_path, change, key_path, fragment):
     raw = _shipped()
     change(raw["objects"])
