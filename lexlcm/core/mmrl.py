@@ -387,8 +387,8 @@ class MultiModuleRL(BehaviorLearner):
             more modules are plausible, act to tell them apart: plan (value
             iteration over the plausible modules' pooled transition model, decay
             ``identify_gamma``) towards the state-action pairs whose reward
-            predictions, eq. (3), differ most among them, e.g. circle a car until it is seen end-on and
-            kick it, where a car rolls and a box slides. Otherwise (one plausible
+            predictions, eq. (3), differ most among them, e.g. circle a car until
+            it is seen end-on and kick it, where a car rolls and a box slides. Otherwise (one plausible
             module, or no pair tells them apart) the action is chosen as usual.
         identify_gamma: decay of that plan per step.
         explore_untried: the non-random choice in a state where the acting module
@@ -902,8 +902,8 @@ class MultiModuleRL(BehaviorLearner):
         it leads to. (Their Q would differ on every move around the object too,
         by the discounted value of where it leads, and the plan would circle for
         ever.) Moves between states follow the object in view: the pooled
-        transition model of those modules,
-        ``sum_m N_m(s, a, .) / sum_m n_m(s, a)``, counts as one observation of each
+        transition model of those modules, ``sum_m N_m(s, a, .) / sum_m n_m(s, a)``,
+        counts as one observation of each
         pair, and every transition of the running trial as one more (how the
         objects turn when circled differs with their shape, and a plan that
         trusts the pool alone can circle back and forth for ever). A pair the
@@ -954,11 +954,7 @@ class MultiModuleRL(BehaviorLearner):
 
     def _most_discriminative_action(self, state: int) -> int | None:
         """The action whose predicted value Q_m(s, a) differs most among plausible modules."""
-        if self._errors:
-            reliability = self._reliability(self._trial_errors())
-            plausible = np.flatnonzero(~np.isnan(reliability) & (reliability >= 0.0))
-        else:
-            plausible = np.arange(self.n_modules)
+        plausible = self._plausible_modules()
         if len(plausible) < 2:
             return None
         spread = np.full(self.n_actions, -np.inf)
