@@ -118,10 +118,11 @@ def summarize(events: Iterable[dict[str, Any]], *, seed: int,
     first_block = first_block or {}
     for name in training_objects:
         chosen = [int(e["module"]) for e in trials1 if e["object"] == name]
-        if not chosen:
+        identified = [m for m in chosen if m >= 0]  # -1: a trial no module learnt
+        if not identified:
             object_module[name], module_consistency[name] = None, None
             continue
-        best = Counter(chosen).most_common(1)[0][0]
+        best = Counter(identified).most_common(1)[0][0]
         object_module[name] = best
         after = chosen[first_block.get(name, 0):]
         module_consistency[name] = (sum(1 for m in after if m == best) / len(after)
@@ -175,6 +176,7 @@ def summarize(events: Iterable[dict[str, Any]], *, seed: int,
 def _phase3_modules(trials3: list[dict[str, Any]]) -> dict[str, int]:
     out: dict[str, int] = {}
     for name in sorted({e["object"] for e in trials3}):
-        chosen = [int(e["module"]) for e in trials3 if e["object"] == name]
-        out[name] = Counter(chosen).most_common(1)[0][0]
+        chosen = [int(e["module"]) for e in trials3 if e["object"] == name and e["module"] >= 0]
+        if chosen:
+            out[name] = Counter(chosen).most_common(1)[0][0]
     return out

@@ -222,7 +222,9 @@ class Learner:
         # presentations a frame): one decisive roll of a car that looked like "the
         # box" must outweigh the many slides that could not tell the two apart.
         contradicted = decisive and self._suggested is not None and module != self._suggested
-        for x in self._trial_features:
+        # a trial no module learnt (unidentified, or empty before any module exists)
+        # tells the categoriser nothing
+        for x in (self._trial_features if module >= 0 else []):
             self.behavior_net.train(x, module)
             for _ in range(self.relearn_repeats if contradicted else 0):
                 best = self.behavior_net.classify(x)

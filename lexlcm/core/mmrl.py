@@ -59,8 +59,9 @@ class TrialResult:
     """The outcome of one trial (returned by ``end_trial``; the numbers of Fig. 11).
 
     Attributes:
-        module: the module the trial was assigned to (-1 only for an empty trial
-            while no module exists).
+        module: the module the trial was assigned to; -1 for an empty trial while
+            no module exists, and for a trial left unidentified (``novel_margin``):
+            no module learnt it.
         created: the module was made for this trial (every reliability was < 0).
         reliability: ``(M,)`` per-module reliability of the trial, eq. (6); M counts
             the new module if one was made.
@@ -247,12 +248,23 @@ class LearningModule:
         """Eq. (5): ``argmax_a Q(s, a)`` per state (ties to the lowest action), ``(S,)``."""
         return self.q.argmax(axis=1)
 
-    def value_range(self) -> tuple[float, float]:
-        """``(lo, hi)``: the range of Q over the pairs tried, widened to include 0."""
+    def value_range(self, spread: bool = False) -> tuple[float, float]:
+        """``(lo, hi)``: the range of Q over the pairs tried, widened to include 0.
+
+        With ``spread``, each pair's Q is widened by the spread of its own targets
+        (:attr:`target_spread`) first: the range of what the module has seen its
+        targets be, not of their means. A young car module that has kicked the car
+        once where it rolled 2.2 m and once where it slid has Q = 1.1 there and
+        spread 1.1, so its range reaches 2.2.
+        """
         tried = self.visits > 0
         if not tried.any():
             return 0.0, 0.0
-        return min(0.0, float(self.q[tried].min())), max(0.0, float(self.q[tried].max()))
+        q_lo = q_hi = self.q[tried]
+        if spread:
+            width = self.target_spread[tried]
+            q_lo, q_hi = q_lo - width, q_hi + width
+        return min(0.0, float(q_lo.min())), max(0.0, float(q_hi.max()))
 
     def action_value_errors(self, states, actions, rewards, next_states, terminals) -> np.ndarray:
         """Eq. (7), ``|r + gamma max_a' Q(s', a') - Q(s, a)|``, per transition ``(T,)``.
@@ -421,6 +433,19 @@ class MultiModuleRL(BehaviorLearner):
             and its error is the largest mean per pair whatever ``trial_error`` is
             (a new behaviour needs more than one outlier). Without this only a
             lookalike never in the trial's states takes it.
+        range_spread: the value range of a module (which bounds its unknown values
+            above) spans each tried pair's Q plus and minus the spread of its own
+            targets (:meth:`LearningModule.value_range` with ``spread``).
+        immature_keeps: the suggested module keeps the trial, whatever its
+            reliability, while it has learnt fewer than ``grace_trials`` trials: a
+            module too immature to predict its own object (section 3.3, the reason
+            for the paper's schedule) is not replaced by a new one after a surprise.
+        novel_margin: in a trial of an object that looks like nothing learnt (no
+            suggested module, no lookalike in any frame), the best module is only
+            identified when its reliability is at least this; a trial it explains
+            below that is left unidentified: no module learns it (module ``-1``), and
+            a trial no module explains still makes a new module. ``None``: the
+            paper's gate (any reliability >= 0 identifies).
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -477,6 +502,19 @@ class MultiModuleRL(BehaviorLearner):
                                     "when its values on pairs it never tried are only "
                                     "bounded by the range of its learnt values, instead of "
                                     "to a new module"),
+        "range_spread": Param(bool, False, "a module's value range, which bounds its values "
+                              "where it is immature or never tried, spans each tried pair's "
+                              "Q widened by the spread of its targets (what the module has "
+                              "seen, not the means)"),
+        "immature_keeps": Param(bool, False, "a suggested module that has learnt fewer than "
+                                "grace_trials trials keeps the trial even when the trial "
+                                "contradicts it (an immature module's errors are no "
+                                "evidence against it)"),
+        "novel_margin": Param(float, None, "in a trial of an object that looks like nothing "
+                              "learnt (no suggestion, no lookalike), the reliability a "
+                              "module needs to be identified; below it the trial is left "
+                              "unidentified (no module learns it); null = 0, the paper's "
+                              "gate", low=0.0, nullable=True),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -492,7 +530,8 @@ class MultiModuleRL(BehaviorLearner):
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
                  keep_suggested: bool = True, try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
-                 trial_error: str = "pair_mean",
+                 range_spread: bool = False, immature_keeps: bool = False,
+                 novel_margin: float | None = None, trial_error: str = "pair_mean",
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
@@ -511,6 +550,9 @@ class MultiModuleRL(BehaviorLearner):
         self.try_lookalikes = try_lookalikes
         self.spread_tolerance = spread_tolerance
         self.untried_lookalikes = untried_lookalikes
+        self.range_spread = range_spread
+        self.immature_keeps = immature_keeps
+        self.novel_margin = novel_margin
         self.trial_error = trial_error
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
@@ -719,7 +761,14 @@ class MultiModuleRL(BehaviorLearner):
             # not contradict it (reliability >= 0) does not move the trial to another
             # module that fits about as well. Evidence against it (< 0) still does.
             best = s
-        created = best is None or np.isnan(reliability[best]) or reliability[best] < 0.0
+        immature = (self.immature_keeps and s is not None
+                    and self.modules[s].n_trials < self.grace_trials)
+        if immature:
+            # Section 3.3: an immature module gives large errors even on its own
+            # object; the photometric choice stands until the module has matured.
+            best = s
+        created = not immature and bool(best is None or np.isnan(reliability[best])
+                                        or reliability[best] < 0.0)
         if created:
             # No module explains the trial. A module that looks like the object but
             # was never in these states is not contradicted: it takes the trial
@@ -731,6 +780,14 @@ class MultiModuleRL(BehaviorLearner):
                 if np.isnan(r) or (self.untried_lookalikes and r >= 0.0):
                     best, created = m, False
                     break
+        if (not created and self.novel_margin is not None and s is None
+                and not self._lookalikes and reliability[best] < self.novel_margin):
+            # An object that looks like nothing learnt, explained only marginally (a
+            # cylinder's oblique 1.2 m roll within DQ_threshold of a box's 0.2 m
+            # slide): the trial identifies nothing and no module learns it.
+            self._clear_trial()
+            return TrialResult(module=-1, created=False, reliability=reliability,
+                               action_value_error=trial_errors, n_transitions=n)
         if created:
             self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
                                                tolerance=self.vi_tolerance,
@@ -805,7 +862,7 @@ class MultiModuleRL(BehaviorLearner):
             return abs(r + self.gamma * v - module.q[s, a])  # eq. (7), planner's values
         # The suggested module while immature: a value it has not learnt well
         # enough is only bounded by the range of its values.
-        lo, hi = module.value_range()
+        lo, hi = module.value_range(self.range_spread)
         if visits[s, a] >= self.min_visits:
             q_lo = q_hi = module.q[s, a]
         else:
@@ -856,7 +913,7 @@ class MultiModuleRL(BehaviorLearner):
         """
         module = self.modules[m]
         visits = module.visits
-        lo, hi = module.value_range()
+        lo, hi = module.value_range(self.range_spread)
         errors = np.vstack(self._errors)[:, m].copy()
         for t, (s, a) in enumerate(zip(self._states, self._actions)):
             if visits[s].sum() > 0 and visits[s, a] == 0:

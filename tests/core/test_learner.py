@@ -150,3 +150,22 @@ def test_later_lookalikes_are_the_modules_only_later_frames_look_like(config, al
     summary = learner.end_trial()
     assert summary.lookalikes == []
     assert summary.later_lookalikes == ([1] if all_frames else [])
+
+
+def test_an_unidentified_trial_trains_no_categoriser(config):
+    behavior = dict(config["behavior"], novel_margin=0.5)
+    learner = Learner(dict(config, behavior=behavior), seed=0)
+    learner.begin_trial(frame("red", 0.0))
+    learner.observe_step(0, 0.2, None, True)   # module 0: a 0.2 slide when kicked
+    assert learner.end_trial().module == 0
+    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
+    updates = learner.behavior_net.state_dict()["n_updates"]
+    # the same shape in the same pose, another colour: it looks like nothing learnt
+    assert learner.begin_trial(frame("blue", 0.0)).state == state
+    assert learner.behavior.suggested_module is None
+    learner.observe_step(0, 0.9, None, True)   # |0.9 - 0.2| = 0.7: reliability 0.3 < 0.5
+    summary = learner.end_trial()
+    assert summary.module == -1 and not summary.created
+    assert summary.reliability == pytest.approx([0.3])
+    assert learner.behavior_net.state_dict()["n_updates"] == updates  # nothing trained
+    assert learner.behavior.modules[0].visits.sum() == 1               # nothing learnt

@@ -396,6 +396,27 @@ def test_suggested_module_without_evidence(trials_learnt, keeps):
     assert result.created != keeps and result.module == (0 if keeps else 1)
 
 
+@pytest.mark.parametrize("immature_keeps, trials_learnt, created", [
+    pytest.param(False, 1, True, id="off-a-surprise-makes-a-new-module"),
+    pytest.param(True, 1, False, id="young-module-keeps-its-object"),
+    pytest.param(True, 2, False, id="two-trials-still-young"),
+    pytest.param(True, 3, True, id="mature-module-is-judged"),
+])
+def test_immature_keeps_lets_a_young_suggested_module_keep_a_contradicting_trial(
+        immature_keeps, trials_learnt, created):
+    module = kick_module(0.5, n_states=3)  # Q(0, kick) = 0.5 (learnt 3 times)
+    module.n_trials = trials_learnt
+    learner = learner_with(module, n_states=3, grace_trials=3, min_visits=1,
+                           immature_keeps=immature_keeps)
+    learner.begin_trial(0)
+    info = learner.observe(0, KICK, 2.5, -1, True)  # a roll: |2.5 - 0.5| = 2
+    assert info.reliability[0] == pytest.approx(1.0 - 2.0)
+    result = learner.end_trial()
+    assert result.created is created
+    assert result.module == (1 if created else 0)
+    assert learner.modules[0].visits[0, KICK] == (3 if created else 4)
+
+
 def test_first_trial_makes_the_first_module_and_reports_its_error():
     learner = MultiModuleRL(n_states=2, n_actions=2, seed=1)
     learner.begin_trial(None)

@@ -321,3 +321,78 @@ def car_copy(module: LearningModule) -> LearningModule:
     copy = LearningModule(module.n_states, module.n_actions, gamma=GAMMA)
     copy.load_state_dict(module.state_dict())
     return copy
+
+
+# --- range_spread: a module's value range spans what its targets were, not their means
+def young_car_module() -> LearningModule:
+    """Kicked twice in state 2: once it rolled 2.2 m, once it slid 0 m (both lost);
+    in state 1 it has only moved once (to state 2)."""
+    car = LearningModule(3, 2, gamma=GAMMA)
+    car.add_transitions([2, 2, 1], [KICK, KICK, MOVE], [2.2, 0.0, 0.0], [-1, -1, 2],
+                        [True, True, False])
+    car.plan()
+    return car
+
+
+def test_value_range_with_spread_reaches_the_targets_seen():
+    car = young_car_module()
+    # Q(2, kick) = mean reward = 1.1; spread = sqrt((2.2^2 + 0^2) / 2 - 1.1^2) = 1.1
+    assert car.q[2, KICK] == pytest.approx(1.1)
+    assert car.target_spread[2, KICK] == pytest.approx(1.1)
+    assert car.q[1, MOVE] == pytest.approx(0.3 * 1.1)  # learnt once: spread 0
+    assert car.value_range() == pytest.approx((0.0, 1.1))
+    assert car.value_range(spread=True) == pytest.approx((0.0, 2.2))
+
+
+def test_value_range_with_spread_also_widens_downwards():
+    module = LearningModule(2, 1, gamma=GAMMA)
+    module.add_transitions([0, 0], [0, 0], [-1.0, -3.0], [-1, -1], [True, True])
+    module.plan()
+    # Q = -2, spread 1: the range is [-3, 0] (widened to include 0)
+    assert module.value_range(spread=True) == pytest.approx((-3.0, 0.0))
+    assert module.value_range() == pytest.approx((-2.0, 0.0))
+
+
+@pytest.mark.parametrize("range_spread, lookalike_reliability, created",
+                         [(True, 1.0 - (2.7 - 2.2), False), (False, 1.0 - (2.7 - 1.1), True)])
+def test_range_spread_lets_a_young_lookalike_explain_a_roll_on_an_untried_pair(
+        range_spread, lookalike_reliability, created):
+    learner = learner_with(young_car_module(), untried_lookalikes=True,
+                           range_spread=range_spread)
+    learner.begin_trial(None, lookalikes=[0])
+    # a roll where the car never kicked: the error is the target's distance above the
+    # range, [0, 1.1] by the means and [0, 2.2] with the spread
+    learner.observe(1, KICK, 2.7, -1, True)
+    assert learner._lookalike_reliability(0) == pytest.approx(lookalike_reliability)
+    assert learner.end_trial().created is created
+
+
+# --- novel_margin: an unfamiliar object explained only marginally identifies nothing
+@pytest.mark.parametrize("reward, lookalikes, expected", [
+    # |1.1 - 0.2| = 0.9: reliability 0.1, below the margin 0.25: unidentified
+    pytest.param(1.1, [], -1, id="marginal-unfamiliar-is-unidentified"),
+    # |0.6 - 0.2| = 0.4: reliability 0.6 identifies the box's module
+    pytest.param(0.6, [], 0, id="clear-fit-is-identified"),
+    # the same marginal trial of an object that looks like the box's object
+    pytest.param(1.1, [0], 0, id="a-lookalike-is-judged-as-usual"),
+    # |2.0 - 0.2| = 1.8: contradicted, a new behaviour
+    pytest.param(2.0, [], 1, id="contradicted-makes-a-new-module"),
+])
+def test_novel_margin(reward, lookalikes, expected):
+    learner = learner_with(module_knowing(0, 0.2), novel_margin=0.25)
+    learner.begin_trial(None, lookalikes=lookalikes)
+    info = learner.observe(0, KICK, reward, -1, True)
+    assert info.reliability[0] == pytest.approx(1.0 - abs(reward - 0.2))
+    result = learner.end_trial()
+    assert result.module == expected
+    assert result.created is (expected == 1)
+    assert learner.n_modules == (2 if expected == 1 else 1)
+    # an unidentified trial is learnt by no module
+    assert learner.modules[0].visits[0, KICK] == (4 if expected == 0 else 3)
+
+
+def test_without_novel_margin_the_marginal_trial_joins_the_module():
+    learner = learner_with(module_knowing(0, 0.2))
+    learner.begin_trial(None)
+    learner.observe(0, KICK, 1.1, -1, True)
+    assert learner.end_trial().module == 0
