@@ -87,6 +87,17 @@ def test_summary_bijection_false_when_two_modules_share_a_label():
     assert s["trials_to_80"] is None
 
 
+def test_an_unidentified_trial_is_no_object_module_but_counts_against_consistency():
+    # module -1: a trial no module learnt (novel_margin); three of them outnumber
+    # the box's module but cannot be its object's module
+    events = [_trial("box", 1, 2), _trial("box", -1, 2), _trial("box", -1, 2),
+              _trial("box", -1, 2), _trial("box", 1, 2), _trial("ball", -1, 2)]
+    s = summarize(events, seed=0, training_objects=["ball", "box"],
+                  labels={"ball": "ball", "box": "box"})
+    assert s["object_module"] == {"ball": None, "box": 1}
+    assert s["module_consistency"] == {"ball": None, "box": pytest.approx(2 / 5)}
+
+
 def test_read_events_skips_a_torn_last_line(tmp_path):
     path = tmp_path / "events.jsonl"
     path.write_text('{"event": "phase", "phase": 1}\n{"event": "tri')

@@ -39,10 +39,23 @@ learner:
   #   step); the mean per pair let the box's module explain a car's roll in a pose where
   #   the car also slid twice in the same trial.
   # With all of them (session 3, with the world's 0.33 m circling): 4 modules, every
-  # consistency >= 0.9 and the Hebbian bijection on seeds 0-9.
+  # consistency >= 0.9 and the Hebbian bijection on seeds 0-9, but on seeds 10-19,
+  # which that tuning never saw, all criteria on only 3 of 10 (session 5).
+  # - explore_visits 3: an action counts as untried in a state until the acting module
+  #   has tried it 3 times there, so that a module learns both outcomes of a pose where
+  #   its object sometimes rolls and sometimes slides (the car 30-45 degrees off axis);
+  # - range_spread: the value range that bounds a young module's unknown values is that
+  #   of the targets it has seen, not of their means;
+  # - immature_keeps: a suggested module younger than grace_trials (3) trials keeps the
+  #   trial even when contradicted (section 3.3: immature modules give large errors);
+  # - novel_margin 0.25: an object that looks like nothing learnt, explained by the best
+  #   module only below reliability 0.25, identifies nothing (no module learns it).
+  # With these four (session 5), all criteria of issue 5 on 16 of seeds 0-19 (without:
+  # 12), labelling success >= 0.8 at trial 12 on 18 (without: 14).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
-             trial_error: transition_max}
+             trial_error: transition_max, explore_visits: 3, range_spread: true,
+             immature_keeps: true, novel_margin: 0.25}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
