@@ -433,13 +433,15 @@ class MultiModuleRL(BehaviorLearner):
             and its error is the largest mean per pair whatever ``trial_error`` is
             (a new behaviour needs more than one outlier). Without this only a
             lookalike never in the trial's states takes it.
-        range_spread: the value range of a module (which bounds its unknown values
-            above) spans each tried pair's Q plus and minus the spread of its own
-            targets (:meth:`LearningModule.value_range` with ``spread``).
+        range_spread: the value range of a module (which bounds the values it has
+            not learnt well enough, see ``min_visits`` and ``untried_lookalikes``)
+            spans each tried pair's Q plus and minus the spread of its own targets
+            (:meth:`LearningModule.value_range` with ``spread``).
         immature_keeps: the suggested module keeps the trial, whatever its
             reliability, while it has learnt fewer than ``grace_trials`` trials: a
             module too immature to predict its own object (section 3.3, the reason
-            for the paper's schedule) is not replaced by a new one after a surprise.
+            for the paper's schedule) does not lose its object's trial to another
+            module, or to a new one, after a surprise.
         novel_margin: in a trial of an object that looks like nothing learnt (no
             suggested module, no lookalike in any frame), the best module is only
             identified when its reliability is at least this; a trial it explains
