@@ -50,8 +50,8 @@ learner:
   #   trial even when contradicted (section 3.3: immature modules give large errors);
   # - novel_margin 0.25: an object that looks like nothing learnt, explained by the best
   #   module only below reliability 0.25, identifies nothing (no module learns it).
-  # With these four (session 5), all criteria of issue 5 on 16 of seeds 0-19 (without:
-  # 12), labelling success >= 0.8 at trial 12 on 18 (without: 14).
+  # With these four (session 5), all criteria of issue 5 on 23 of seeds 0-29 (without:
+  # 17), labelling success >= 0.8 at trial 12 on 26 (without: 22); chosen on seeds 0-9.
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
