@@ -176,7 +176,8 @@ def summarize(events: Iterable[dict[str, Any]], *, seed: int,
 def _phase3_modules(trials3: list[dict[str, Any]]) -> dict[str, int]:
     out: dict[str, int] = {}
     for name in sorted({e["object"] for e in trials3}):
-        chosen = [int(e["module"]) for e in trials3 if e["object"] == name and e["module"] >= 0]
+        chosen = [int(e["module"]) for e in trials3 if e["object"] == name]
+        chosen = [m for m in chosen if m >= 0]  # -1: a trial no module learnt
         if chosen:
             out[name] = Counter(chosen).most_common(1)[0][0]
     return out

@@ -400,8 +400,9 @@ class MultiModuleRL(BehaviorLearner):
             iteration over the plausible modules' pooled transition model, decay
             ``identify_gamma``) towards the state-action pairs whose reward
             predictions, eq. (3), differ most among them, e.g. circle a car until
-            it is seen end-on and kick it, where a car rolls and a box slides. Otherwise (one plausible
-            module, or no pair tells them apart) the action is chosen as usual.
+            it is seen end-on and kick it, where a car rolls and a box slides.
+            Otherwise (one plausible module, or no pair tells them apart) the
+            action is chosen as usual.
         identify_gamma: decay of that plan per step.
         explore_untried: the non-random choice in a state where the acting module
             has untried actions is one of those (ties broken at random).
@@ -962,10 +963,10 @@ class MultiModuleRL(BehaviorLearner):
         by the discounted value of where it leads, and the plan would circle for
         ever.) Moves between states follow the object in view: the pooled
         transition model of those modules, ``sum_m N_m(s, a, .) / sum_m n_m(s, a)``,
-        counts as one observation of each
-        pair, and every transition of the running trial as one more (how the
-        objects turn when circled differs with their shape, and a plan that
-        trusts the pool alone can circle back and forth for ever). A pair the
+        counts as one observation of each pair, and every transition of the
+        running trial as one more (how the objects turn when circled differs with
+        their shape, and a plan that trusts the pool alone can circle back and
+        forth for ever). A pair the
         running trial has already tried has no spread left. Losing the object ends
         the plan (value 0), and ``Q_id(s, a) = spread(s, a) +
         identify_gamma * sum_s' P(s'|s, a) max_a' Q_id(s', a')`` is solved by value
