@@ -52,10 +52,16 @@ learner:
   #   module only below reliability 0.25, identifies nothing (no module learns it).
   # With these four (session 5), all criteria of issue 5 on 23 of seeds 0-29 (without:
   # 17), labelling success >= 0.8 at trial 12 on 26 (without: 22); chosen on seeds 0-9.
+  # - outlier_visits 6: the suggested module's one contradicting transition does not
+  #   count when it has learnt that pair fewer than 6 times and the target is within
+  #   its value range (a car's module that saw the car roll three times kicked 30
+  #   degrees off its axis, then slide there, keeps the trial and learns the slide).
+  # With it (session 6), all criteria on 32 of seeds 0-39 (without: 27), on every ten
+  # better by 1-2; chosen from one failure (seed 4), seeds 10-39 held out.
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
-             immature_keeps: true, novel_margin: 0.25}
+             immature_keeps: true, novel_margin: 0.25, outlier_visits: 6}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

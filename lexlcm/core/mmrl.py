@@ -449,6 +449,14 @@ class MultiModuleRL(BehaviorLearner):
             below that is left unidentified: no module learns it (module ``-1``), and
             a trial no module explains still makes a new module. ``None``: the
             paper's gate (any reliability >= 0 identifies).
+        outlier_visits: the suggested module's one transition that contradicts it
+            (eq. 7 above ``dq_threshold``) is not counted when the module has learnt
+            its pair fewer than this many times and its target lies within the
+            module's value range: an outcome the module knows from other poses, seen
+            once where it has seen another a few times (a car that rolled three
+            times when kicked obliquely, then slid), is the pose's other outcome,
+            not another object. A second contradicting transition counts both.
+            ``None``: every transition counts.
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -518,6 +526,11 @@ class MultiModuleRL(BehaviorLearner):
                               "module needs to be identified; below it the trial is left "
                               "unidentified (no module learns it); null = 0, the paper's "
                               "gate", low=0.0, nullable=True),
+        "outlier_visits": Param(int, None, "the suggested module's single contradicting "
+                                "transition is not counted when its pair was learnt fewer "
+                                "than this many times and its target is within the "
+                                "module's value range; null = every transition counts",
+                                low=1, nullable=True),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -534,7 +547,8 @@ class MultiModuleRL(BehaviorLearner):
                  keep_suggested: bool = True, try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
                  range_spread: bool = False, immature_keeps: bool = False,
-                 novel_margin: float | None = None, trial_error: str = "pair_mean",
+                 novel_margin: float | None = None, outlier_visits: int | None = None,
+                 trial_error: str = "pair_mean",
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
@@ -556,6 +570,7 @@ class MultiModuleRL(BehaviorLearner):
         self.range_spread = range_spread
         self.immature_keeps = immature_keeps
         self.novel_margin = novel_margin
+        self.outlier_visits = outlier_visits
         self.trial_error = trial_error
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
@@ -883,7 +898,32 @@ class MultiModuleRL(BehaviorLearner):
         """``(M,)`` trial action value error of every module (nan: no evidence)."""
         if not self._errors:
             return np.full(self.n_modules, np.nan)
-        return self._aggregate(np.vstack(self._errors))
+        errors = np.vstack(self._errors)
+        if self.outlier_visits is not None and self._suggested is not None:
+            errors = self._forgive_outlier(errors, self._suggested)
+        return self._aggregate(errors)
+
+    def _forgive_outlier(self, errors: np.ndarray, m: int) -> np.ndarray:
+        """``errors`` with module ``m``'s lone contradicting transition dropped (nan) when
+        its pair is learnt fewer than ``outlier_visits`` times and its target is within
+        the module's value range (see ``outlier_visits``)."""
+        column = errors[:, m]
+        contradicting = np.flatnonzero(column > self.dq_threshold)
+        if len(contradicting) != 1:
+            return errors
+        t = int(contradicting[0])
+        module = self.modules[m]
+        s, a = self._states[t], self._actions[t]
+        if module.visits[s, a] >= self.outlier_visits:
+            return errors
+        v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
+        target = self._rewards[t] + self.gamma * v
+        lo, hi = module.value_range(self.range_spread)
+        if not lo <= target <= hi:
+            return errors
+        errors = errors.copy()
+        errors[t, m] = np.nan
+        return errors
 
     def _aggregate(self, errors: np.ndarray, mode: str | None = None) -> np.ndarray:
         """The trial error of ``errors`` ``(T, M)``: the largest per-pair mean over the
