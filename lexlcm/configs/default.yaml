@@ -54,10 +54,10 @@ learner:
   # 17), labelling success >= 0.8 at trial 12 on 26 (without: 22); chosen on seeds 0-9.
   # - outlier_visits 6: the suggested module's one contradicting transition does not
   #   count when it has learnt that pair fewer than 6 times and the target is within
-  #   its value range (a car's module that saw the car roll three times kicked 30
-  #   degrees off its axis, then slide there, keeps the trial and learns the slide).
-  # With it (session 6), all criteria on 32 of seeds 0-39 (without: 27), on every ten
-  # better by 1-2; chosen from one failure (seed 4), seeds 10-39 held out.
+  #   its value range (a car's module that saw the car roll three times when kicked
+  #   obliquely, then slide there, keeps the trial and learns the slide).
+  # With it (session 6), all criteria on 38 of seeds 0-49 (without: 30), better by 1-3
+  # on every ten; chosen from one failure (seed 4), seeds 10-49 held out.
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
