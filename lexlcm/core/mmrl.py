@@ -916,14 +916,19 @@ class MultiModuleRL(BehaviorLearner):
         s, a = self._states[t], self._actions[t]
         if module.visits[s, a] >= self.outlier_visits:
             return errors
-        v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
-        target = self._rewards[t] + self.gamma * v
+        target = self._trial_target(module, t)
         lo, hi = module.value_range(self.range_spread)
         if not lo <= target <= hi:
             return errors
         errors = errors.copy()
         errors[t, m] = np.nan
         return errors
+
+    def _trial_target(self, module: LearningModule, t: int) -> float:
+        """The eq. (7) target ``r + gamma V(s')`` of the running trial's transition ``t``
+        under ``module``'s values (``V = 0`` after a terminal)."""
+        v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
+        return self._rewards[t] + self.gamma * v
 
     def _aggregate(self, errors: np.ndarray, mode: str | None = None) -> np.ndarray:
         """The trial error of ``errors`` ``(T, M)``: the largest per-pair mean over the
@@ -960,8 +965,7 @@ class MultiModuleRL(BehaviorLearner):
         errors = np.vstack(self._errors)[:, m].copy()
         for t, (s, a) in enumerate(zip(self._states, self._actions)):
             if visits[s].sum() > 0 and visits[s, a] == 0:
-                v = 0.0 if self._terminals[t] else float(module.values[self._next_states[t]])
-                target = self._rewards[t] + self.gamma * v
+                target = self._trial_target(module, t)
                 errors[t] = max(target - hi, lo - target, 0.0)
         return float(self.dq_threshold - self._aggregate(errors[:, None], "pair_mean")[0])
 
