@@ -58,10 +58,16 @@ learner:
   #   obliquely, then slide there, keeps the trial and learns the slide).
   # With it (session 6), all criteria on 38 of seeds 0-49 (without: 30), better by 1-3
   # on every ten; chosen from one failure (seed 4), seeds 10-49 held out.
+  # - novel_margin 0.5 (session 7; was 0.25): in the logs of seeds 0-49, a trial of an
+  #   unfamiliar box, cylinder or car identified with reliability 0-0.5 went to another
+  #   object's module in 22 of 30 cases (mostly the cylinder's first oblique rolls,
+  #   0.7-0.9 m, taken by the box's module), at 0.5 or more in 41 of 510. Chosen from
+  #   those logs; all criteria on 40 of seeds 0-49 (with 0.25: 38) and on 9 of seeds
+  #   50-59, held out (8); UV + edge >= 0.9 at trial 12 on 24 of 30 seeds (21).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
-             immature_keeps: true, novel_margin: 0.25, outlier_visits: 6}
+             immature_keeps: true, novel_margin: 0.5, outlier_visits: 6}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
