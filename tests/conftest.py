@@ -27,6 +27,14 @@ REPO_DIR = TESTS_DIR.parent
 #: Port of the multicast group used by tests (the default 7667 is the experiments').
 TEST_UDPM_PORT = 7668
 
+# Tests stop child processes with SIGINT (a clean stop: logs flushed, state kept). A
+# shell without job control that starts the suite in the background (``cmd &`` in a
+# script) ignores SIGINT in it, and an ignored signal is inherited across exec: every
+# child would then ignore the tests' SIGINT and run until killed. Take SIGINT back for
+# this process, so that its children start with the default disposition.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 
 def udpm_url(port: int = TEST_UDPM_PORT) -> str:
     """A host-local multicast URL with the 2 MB receive buffer large frames need."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import time
@@ -18,6 +19,7 @@ from lexlcm.tools.logtools import iter_log, record, replay_into
 from lexlcm.tools.traffic import sample_message
 
 T0 = 1_700_000_000_000_000
+LCM_LOGGER = os.path.join(lcm.LCM_BIN_DIR, "lcm-logger")
 
 
 def _by_channel(events) -> dict[str, list[bytes]]:
@@ -43,8 +45,12 @@ class LcmLogger:
 
     def __init__(self, url: str, path):
         self.path = path
-        self.proc = subprocess.Popen([str(VENV_BIN / "lcm-logger"), "-f", "-q", "-l", url,
-                                      str(path)], env=child_env(),
+        # The wheel's binary itself, not its console-script wrapper: the wrapper runs it
+        # with subprocess.call and does not pass a SIGINT on (it SIGKILLs the logger a
+        # quarter of a second later, or, where SIGINT is ignored, never stops it), so
+        # the logger would never get its clean stop.
+        self.proc = subprocess.Popen([LCM_LOGGER, "-f", "-q", "-l", url, str(path)],
+                                     env=child_env(),
                                      stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         self.lc = lcm.LCM(url)
         deadline = time.monotonic() + 20
