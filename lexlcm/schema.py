@@ -64,6 +64,11 @@ LEARNER_PARAMS: dict[str, Param] = {
     "lookalikes_all_frames": Param(bool, False, "at a trial's end, the modules the object "
                                    "looked like in any of its frames (not only the first) may "
                                    "take a trial that no module explains"),
+    "unidentified_memory": Param(int, 0, "remember this many trials of unfamiliar-looking "
+                                 "objects that identified no behaviour (their frames and the "
+                                 "modules they contradicted); a later trial of an object that "
+                                 "looks like one of them is not assigned to those modules "
+                                 "(0 = off)", low=0, high=1000),
     "relearn_repeats": Param(int, 0, "when a trial's behaviour decisively contradicts the "
                              "photometric choice it started with, train the behaviour "
                              "categoriser on each frame up to this many more times, until it "

@@ -47,7 +47,8 @@ from typing import Any
 import numpy as np
 
 from lexlcm import plugins
-from lexlcm.errors import CheckpointError
+from lexlcm.core.distance import chi_square_to_many
+from lexlcm.errors import CheckpointError, ConfigError
 
 N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
 ACTION_NAMES = ("kick", "circle_cw", "circle_ccw")
@@ -79,6 +80,9 @@ class TrialSummary:
     lookalikes: list[int] = field(default_factory=list)
     #: with ``lookalikes_all_frames``: the modules only later frames looked like
     later_lookalikes: list[int] = field(default_factory=list)
+    #: with ``unidentified_memory``: the modules an earlier, unidentified trial of an
+    #: object that looked the same contradicted (not candidates for this trial)
+    excluded: list[int] = field(default_factory=list)
 
 
 @dataclass
@@ -128,6 +132,14 @@ class Learner:
         self.familiar_response = float(config.get("familiar_response", 0.5))
         self.relearn_repeats = int(config.get("relearn_repeats", 0))
         self.lookalikes_all_frames = bool(config.get("lookalikes_all_frames", False))
+        self.unidentified_memory = int(config.get("unidentified_memory", 0))
+        if self.unidentified_memory and not hasattr(self.behavior_net, "sigma"):
+            raise ConfigError("needs a behaviour categoriser with a unit width 'sigma' "
+                              "(frames are matched by eq. 8)",
+                              key_path="learner.unidentified_memory")
+        #: the last ``unidentified_memory`` trials of unfamiliar objects that identified
+        #: nothing: (their frames (F, D), the modules they contradicted), oldest first
+        self._unidentified: list[tuple[np.ndarray, list[int]]] = []
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
@@ -209,9 +221,19 @@ class Learner:
             # the robot has seen the object from other sides since the first frame
             later = [k for k in self._lookalikes_of(self._trial_features)
                      if k not in self._lookalikes]
-        result = self.behavior.end_trial(later)
+        # An object that looks like nothing learnt (no suggestion, no lookalike in any
+        # frame) and like a remembered unidentified trial is that trial's object: the
+        # behaviours that trial contradicted are ruled out (unidentified_memory).
+        unfamiliar = (self.unidentified_memory > 0 and self._suggested is None
+                      and not self._lookalikes and not later and bool(self._trial_features))
+        same = self._remembered(self._trial_features) if unfamiliar else []
+        excluded = sorted({m for i in same for m in self._unidentified[i][1]})
+        result = self.behavior.end_trial(later, excluded) if excluded \
+            else self.behavior.end_trial(later)
         module = int(result.module)
         reliability = np.asarray(result.reliability, dtype=np.float64)
+        if unfamiliar:
+            self._remember(module, reliability, same)
         # decisive: a module was made, one module alone fits, or none fits and the
         # trial went to a lookalike module that had no evidence in it
         decisive = bool(result.created) or int(np.sum(reliability >= 0.0)) <= 1
@@ -235,7 +257,7 @@ class Learner:
         summary = TrialSummary(
             trial=self.trials_done, module=module, created=bool(result.created),
             suggested_module=self._suggested, lookalikes=list(self._lookalikes),
-            later_lookalikes=later,
+            later_lookalikes=later, excluded=excluded,
             n_modules=int(self.behavior.n_modules),
             reliability=[float(v) for v in np.asarray(result.reliability).ravel()],
             action_value_error=[float(v) for v in np.asarray(result.action_value_error).ravel()],
@@ -248,6 +270,29 @@ class Learner:
         self._state = -1
         self.last_summary = summary
         return summary
+
+    def _remembered(self, frames: list[np.ndarray]) -> list[int]:
+        """Indices of the remembered unidentified trials that some of ``frames`` looks
+        like: a unit centred on one of their frames would respond (eq. 8, with the
+        behaviour categoriser's sigma) at least ``familiar_response``."""
+        if not self._unidentified:
+            return []
+        sigma = float(self.behavior_net.sigma)
+        # eq. (8) >= familiar_response  <=>  d <= sigma sqrt(-2 ln familiar_response)
+        reach = sigma * np.sqrt(-2.0 * np.log(self.familiar_response)) \
+            if self.familiar_response > 0.0 else np.inf
+        return [i for i, (stored, _) in enumerate(self._unidentified)
+                if any(float(chi_square_to_many(x, stored).min()) <= reach for x in frames)]
+
+    def _remember(self, module: int, reliability: np.ndarray, same: list[int]) -> None:
+        """Update the memory of unidentified trials after a trial of an unfamiliar object."""
+        if module >= 0:
+            # identified (or a new module made): its look is now learnt (B)
+            self._unidentified = [e for i, e in enumerate(self._unidentified) if i not in same]
+        elif self._trial_actions:
+            contradicted = [int(m) for m in np.flatnonzero(reliability < 0.0)]
+            self._unidentified.append((np.stack(self._trial_features), contradicted))
+            del self._unidentified[:-self.unidentified_memory]
 
     def _lookalikes_of(self, frames: list[np.ndarray]) -> list[int]:
         """The modules whose units answer some frame at least ``familiar_response``,
@@ -348,6 +393,8 @@ class Learner:
             "trial_actions": list(self._trial_actions),
             "trial_states": list(self._trial_states),
             "last_summary": None if self.last_summary is None else asdict(self.last_summary),
+            "unidentified": [{"frames": frames, "contradicted": list(contradicted)}
+                             for frames, contradicted in self._unidentified],
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
@@ -371,6 +418,9 @@ class Learner:
         self._trial_actions = [int(v) for v in d["trial_actions"]]
         self._trial_states = [int(v) for v in d["trial_states"]]
         self.last_summary = None if d["last_summary"] is None else TrialSummary(**d["last_summary"])
+        self._unidentified = [(np.asarray(e["frames"], dtype=np.float64),
+                               [int(m) for m in e["contradicted"]])
+                              for e in d.get("unidentified", [])]
 
     def save(self, directory: str | Path) -> Path:
         """Write a checkpoint atomically (write, flush, fsync, rename) into ``directory``.

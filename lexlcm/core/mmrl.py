@@ -320,7 +320,7 @@ class BehaviorLearner(Plugin):
 
         begin_trial(suggested_module, lookalikes)   # before the first action
         repeat: a = select_action(s); <act>; observe(s, a, r, s_next, terminal)
-        result = end_trial(lookalikes)         # learning happens here
+        result = end_trial(lookalikes, excluded)   # learning happens here
 
     ``state_dict`` / ``load_state_dict`` may be called between trials or within a
     trial (between ``observe`` and the next ``select_action``).
@@ -347,9 +347,12 @@ class BehaviorLearner(Plugin):
         """Record one transition of the current trial."""
         raise NotImplementedError
 
-    def end_trial(self, lookalikes: Sequence[int] = ()) -> TrialResult:
+    def end_trial(self, lookalikes: Sequence[int] = (),
+                  excluded: Sequence[int] = ()) -> TrialResult:
         """Assign the trial to a behaviour and learn from it; ``lookalikes`` adds the
-        modules the object looked like in the trial's later frames."""
+        modules the object looked like in the trial's later frames; ``excluded`` are
+        behaviours the same object contradicted in an earlier trial, which this one
+        cannot be assigned to."""
         raise NotImplementedError
 
     def state_dict(self) -> dict[str, Any]:
@@ -744,7 +747,8 @@ class MultiModuleRL(BehaviorLearner):
         return StepInfo(action_value_error=errors, reliability=reliability,
                         module=self._current)
 
-    def end_trial(self, lookalikes: Sequence[int] = ()) -> TrialResult:
+    def end_trial(self, lookalikes: Sequence[int] = (),
+                  excluded: Sequence[int] = ()) -> TrialResult:
         """Assign the trial to a module, learn its transitions and re-plan (eq. 4).
 
         The most reliable module gets the trial; if every module's reliability is
@@ -756,12 +760,21 @@ class MultiModuleRL(BehaviorLearner):
         those given to :meth:`begin_trial`, after them, for the choice of a
         lookalike when no module explains the trial.
 
+        ``excluded`` are modules that the same object contradicted (reliability
+        below zero) in an earlier trial that identified nothing (the learner's
+        ``unidentified_memory``). The paper takes all the data of one interaction
+        to come from one object; a behaviour that one trial of the object rules
+        out cannot be its behaviour in the next. They are not candidates: the gate
+        decides among the other modules, and a trial that only an excluded module
+        explains is left unidentified (module -1, learnt by no module).
+
         Raises:
             RuntimeError: no trial is running.
-            ValueError: a lookalike is not an existing module.
+            ValueError: a lookalike or an excluded module is not an existing module.
         """
         self._require_trial("end_trial")
         later = self._check_lookalikes(lookalikes)
+        ruled_out = self._check_lookalikes(excluded, "excluded")
         self._lookalikes += [m for m in later if m not in self._lookalikes]
         self.in_trial = False
         n = len(self._states)
@@ -772,8 +785,12 @@ class MultiModuleRL(BehaviorLearner):
             self._clear_trial()
             return TrialResult(module=module, created=False, reliability=reliability,
                                action_value_error=trial_errors, n_transitions=0)
-        best = self._gate(reliability, self._current)
-        s = self._suggested
+        candidates = reliability
+        if ruled_out:
+            candidates = reliability.copy()
+            candidates[ruled_out] = np.nan
+        best = self._gate(candidates, self._current)
+        s = self._suggested if self._suggested not in ruled_out else None
         if self.keep_suggested and s is not None and reliability[s] >= 0.0:
             # The photometric choice (section 2.3.1) is the prior: evidence that does
             # not contradict it (reliability >= 0) does not move the trial to another
@@ -785,8 +802,8 @@ class MultiModuleRL(BehaviorLearner):
             # Section 3.3: an immature module gives large errors even on its own
             # object; the photometric choice stands until the module has matured.
             best = s
-        created = not immature and bool(best is None or np.isnan(reliability[best])
-                                        or reliability[best] < 0.0)
+        created = not immature and bool(best is None or np.isnan(candidates[best])
+                                        or candidates[best] < 0.0)
         if created:
             # No module explains the trial. A module that looks like the object but
             # was never in these states is not contradicted: it takes the trial
@@ -794,15 +811,19 @@ class MultiModuleRL(BehaviorLearner):
             # saw on pairs it never tried: a car's module that never kicked in
             # this pose).
             for m in self._lookalikes:
+                if m in ruled_out:
+                    continue
                 r = self._lookalike_reliability(m) if self.untried_lookalikes else reliability[m]
                 if np.isnan(r) or (self.untried_lookalikes and r >= 0.0):
                     best, created = m, False
                     break
-        if (not created and self.novel_margin is not None and s is None
-                and not self._lookalikes and reliability[best] < self.novel_margin):
-            # An object that looks like nothing learnt, explained only marginally (a
-            # cylinder's oblique 1.2 m roll within DQ_threshold of a box's 0.2 m
-            # slide): the trial identifies nothing and no module learns it.
+        # An object that looks like nothing learnt, explained only marginally (a
+        # cylinder's oblique 1.2 m roll within DQ_threshold of a box's 0.2 m slide),
+        # or explained only by a behaviour an earlier trial of it ruled out: the
+        # trial identifies nothing and no module learns it.
+        marginal = (not created and self.novel_margin is not None and self._suggested is None
+                    and not self._lookalikes and reliability[best] < self.novel_margin)
+        if marginal or (created and bool(np.any(reliability[ruled_out] >= 0.0))):
             self._clear_trial()
             return TrialResult(module=-1, created=False, reliability=reliability,
                                action_value_error=trial_errors, n_transitions=n)
@@ -842,12 +863,12 @@ class MultiModuleRL(BehaviorLearner):
         self._candidates: list[int] = []  # in the order they are tried
         self._current: int | None = self.last_module
 
-    def _check_lookalikes(self, lookalikes: Sequence[int]) -> list[int]:
+    def _check_lookalikes(self, lookalikes: Sequence[int], what: str = "lookalikes") -> list[int]:
         looks = []
         for m in lookalikes:
             if (isinstance(m, bool) or not isinstance(m, (int, np.integer))
                     or not 0 <= m < self.n_modules):
-                raise ValueError(f"lookalikes must be modules in 0..{self.n_modules - 1}, "
+                raise ValueError(f"{what} must be modules in 0..{self.n_modules - 1}, "
                                  f"got {m!r}")
             looks.append(int(m))
         return looks

@@ -169,3 +169,91 @@ def test_an_unidentified_trial_trains_no_categoriser(config):
     assert summary.reliability == pytest.approx([0.3])
     assert learner.behavior_net.state_dict()["n_updates"] == updates  # nothing trained
     assert learner.behavior.modules[0].visits.sum() == 1               # nothing learnt
+
+
+def rolling_module(learner: Learner, state: int, reward: float):
+    """A module that kicked in ``state`` three times for ``reward`` (and lost the object)."""
+    from lexlcm.core.mmrl import LearningModule
+    module = LearningModule(learner.perception.n_states, 3, gamma=0.3)
+    module.add_transitions([state] * 3, [0] * 3, [reward] * 3, [-1] * 3, [True] * 3)
+    module.plan()
+    return module
+
+
+@pytest.mark.parametrize("memory", [0, 4])
+def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
+    behavior = dict(config["behavior"], novel_margin=0.5)
+    learner = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
+    learner.begin_trial(frame("red", 0.0))
+    learner.observe_step(0, 0.2, None, True)            # module 0: a 0.2 slide when kicked
+    assert learner.end_trial().module == 0
+    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
+    learner.behavior.modules.append(rolling_module(learner, state, 2.0))  # module 1: 2.0 rolls
+    # an object that looks like nothing learnt: 0.8 is 0.6 from the slide (reliability
+    # 0.4 < the margin) and 1.2 from the roll (-0.2, contradicted): unidentified
+    assert learner.begin_trial(frame("blue", 0.0)).state == state
+    learner.observe_step(0, 0.8, None, True)
+    first = learner.end_trial()
+    assert first.module == -1 and first.reliability == pytest.approx([0.4, -0.2])
+    # the same object again: 1.5 fits the roll (0.5, at the margin), not the slide (-0.3)
+    learner.begin_trial(frame("blue", 0.0))
+    learner.observe_step(0, 1.5, None, True)
+    if memory:
+        saved = learner.state_dict()
+    second = learner.end_trial()
+    assert second.reliability == pytest.approx([-0.3, 0.5])
+    if not memory:
+        assert second.module == 1 and second.excluded == []
+        return
+    # the first trial of this look contradicted module 1: only it explains the second
+    # trial, which is left unidentified
+    assert second.module == -1 and second.excluded == [1]
+    assert learner.behavior.modules[1].visits[state, 0] == 3      # nothing learnt
+    # a checkpoint taken within the trial remembers the first trial
+    again = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
+    again.load_state_dict(saved)
+    assert again.end_trial().excluded == [1]
+    # another look is another object: nothing is ruled out for it
+    learner.begin_trial(frame("yellow", 0.0))
+    learner.observe_step(0, 1.5, None, True)
+    third = learner.end_trial()
+    assert third.module == 1 and third.excluded == []
+    # the blue object's second trial contradicted module 0: both are ruled out for it now
+    assert [sorted(c) for _, c in learner._unidentified] == [[1], [0]]
+
+
+def test_an_identified_trial_forgets_the_remembered_trials_of_its_look(config):
+    behavior = dict(config["behavior"], novel_margin=0.5)
+    learner = Learner(dict(config, behavior=behavior, unidentified_memory=4), seed=0)
+    learner.begin_trial(frame("red", 0.0))
+    learner.observe_step(0, 0.2, None, True)            # module 0: a 0.2 slide
+    learner.end_trial()
+    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
+    learner.behavior.modules.append(rolling_module(learner, state, 2.0))
+    for colour in ("blue", "yellow"):                   # 0.4 and -0.2: unidentified
+        learner.begin_trial(frame(colour, 0.0))
+        learner.observe_step(0, 0.8, None, True)
+        assert learner.end_trial().module == -1
+    # blue again, a 0.3 slide (0.9 for module 0): identified, its look now learnt
+    learner.begin_trial(frame("blue", 0.0))
+    learner.observe_step(0, 0.3, None, True)
+    summary = learner.end_trial()
+    assert summary.module == 0 and summary.excluded == [1]
+    # the yellow object's trial is still remembered, the blue one's is not
+    assert len(learner._unidentified) == 1
+    learner.begin_trial(frame("yellow", 0.0))
+    learner.observe_step(0, 1.5, None, True)            # fits only module 1, ruled out
+    assert learner.end_trial().module == -1
+
+
+def test_unidentified_memory_keeps_the_last_trials(config):
+    behavior = dict(config["behavior"], novel_margin=0.5)
+    learner = Learner(dict(config, behavior=behavior, unidentified_memory=2), seed=0)
+    learner.begin_trial(frame("red", 0.0))
+    learner.observe_step(0, 0.2, None, True)
+    learner.end_trial()
+    for _ in range(3):                                  # three unidentified trials
+        learner.begin_trial(frame("blue", 0.0))
+        learner.observe_step(0, 0.8, None, True)        # reliability 0.4 < 0.5
+        assert learner.end_trial().module == -1
+    assert len(learner._unidentified) == 2

@@ -396,3 +396,50 @@ def test_without_novel_margin_the_marginal_trial_joins_the_module():
     learner.begin_trial(None)
     learner.observe(0, KICK, 1.1, -1, True)
     assert learner.end_trial().module == 0
+
+
+# --- excluded: behaviours an earlier trial of the same object contradicted
+def two_modules() -> MultiModuleRL:
+    """A sliding module (a kick in state 0 is worth 0.2) and a rolling one (1.5)."""
+    return learner_with(module_knowing(0, 0.2), module_knowing(0, 1.5))
+
+
+@pytest.mark.parametrize("reward, excluded, expected", [
+    # 1.2: the slide module 1 - 1.0 = 0.0, the roll module 1 - 0.3 = 0.7
+    pytest.param(1.2, [], 1, id="the-gate-takes-the-most-reliable"),
+    pytest.param(1.2, [1], 0, id="an-excluded-module-is-not-a-candidate"),
+    # 1.5: slide -0.3, roll 1.0: only the excluded module explains it
+    pytest.param(1.5, [1], -1, id="only-the-excluded-explains-it-unidentified"),
+    # 3.0: slide -1.8, roll -0.5: nothing explains it, a new behaviour
+    pytest.param(3.0, [1], 2, id="nothing-explains-it-a-new-module"),
+])
+def test_excluded_modules(reward, excluded, expected):
+    learner = two_modules()
+    learner.begin_trial(None)
+    learner.observe(0, KICK, reward, -1, True)
+    result = learner.end_trial(excluded=excluded)
+    assert result.module == expected
+    assert result.created is (expected == 2)
+    assert result.reliability[:2] == pytest.approx([1.0 - abs(reward - 0.2),
+                                                    1.0 - abs(reward - 1.5)])
+    # only the module the trial went to learnt it
+    assert [m.visits[0, KICK] for m in learner.modules[:2]] == [
+        4 if expected == 0 else 3, 4 if expected == 1 else 3]
+
+
+def test_an_excluded_suggestion_does_not_keep_the_trial():
+    learner = two_modules()
+    learner.begin_trial(1)                      # photometrically the rolling module's object
+    learner.observe(0, KICK, 0.9, -1, True)     # slide 0.3, roll 0.4: both explain it
+    assert learner.end_trial().module == 1      # keep_suggested
+    learner.begin_trial(1)
+    learner.observe(0, KICK, 0.9, -1, True)
+    assert learner.end_trial(excluded=[1]).module == 0
+
+
+def test_excluded_must_be_existing_modules():
+    learner = two_modules()
+    learner.begin_trial(None)
+    learner.observe(0, KICK, 0.2, -1, True)
+    with pytest.raises(ValueError, match="excluded must be modules in 0..1, got 2"):
+        learner.end_trial(excluded=[2])
