@@ -764,9 +764,10 @@ class MultiModuleRL(BehaviorLearner):
         below zero) in an earlier trial that identified nothing (the learner's
         ``unidentified_memory``). The paper takes all the data of one interaction
         to come from one object; a behaviour that one trial of the object rules
-        out cannot be its behaviour in the next. They are not candidates: the gate
-        decides among the other modules, and a trial that only an excluded module
-        explains is left unidentified (module -1, learnt by no module).
+        out is not its behaviour in the next while another one explains it. The
+        gate decides among the other modules; when none of them explains the trial
+        (all below zero or without evidence), the two trials disagree and this
+        one's evidence decides as if nothing were excluded.
 
         Raises:
             RuntimeError: no trial is running.
@@ -789,6 +790,11 @@ class MultiModuleRL(BehaviorLearner):
         if ruled_out:
             candidates = reliability.copy()
             candidates[ruled_out] = np.nan
+            others = self._gate(candidates, self._current)
+            if others is None or np.isnan(candidates[others]) or candidates[others] < 0.0:
+                # no other module explains the trial: the two trials disagree, and the
+                # evidence of this one decides as usual
+                candidates, ruled_out = reliability, []
         best = self._gate(candidates, self._current)
         s = self._suggested if self._suggested not in ruled_out else None
         if self.keep_suggested and s is not None and reliability[s] >= 0.0:
@@ -802,8 +808,8 @@ class MultiModuleRL(BehaviorLearner):
             # Section 3.3: an immature module gives large errors even on its own
             # object; the photometric choice stands until the module has matured.
             best = s
-        created = not immature and bool(best is None or np.isnan(candidates[best])
-                                        or candidates[best] < 0.0)
+        created = not immature and bool(best is None or np.isnan(reliability[best])
+                                        or reliability[best] < 0.0)
         if created:
             # No module explains the trial. A module that looks like the object but
             # was never in these states is not contradicted: it takes the trial
@@ -811,19 +817,15 @@ class MultiModuleRL(BehaviorLearner):
             # saw on pairs it never tried: a car's module that never kicked in
             # this pose).
             for m in self._lookalikes:
-                if m in ruled_out:
-                    continue
                 r = self._lookalike_reliability(m) if self.untried_lookalikes else reliability[m]
                 if np.isnan(r) or (self.untried_lookalikes and r >= 0.0):
                     best, created = m, False
                     break
-        # An object that looks like nothing learnt, explained only marginally (a
-        # cylinder's oblique 1.2 m roll within DQ_threshold of a box's 0.2 m slide),
-        # or explained only by a behaviour an earlier trial of it ruled out: the
-        # trial identifies nothing and no module learns it.
-        marginal = (not created and self.novel_margin is not None and self._suggested is None
-                    and not self._lookalikes and reliability[best] < self.novel_margin)
-        if marginal or (created and bool(np.any(reliability[ruled_out] >= 0.0))):
+        if (not created and self.novel_margin is not None and self._suggested is None
+                and not self._lookalikes and reliability[best] < self.novel_margin):
+            # An object that looks like nothing learnt, explained only marginally (a
+            # cylinder's oblique 1.2 m roll within DQ_threshold of a box's 0.2 m
+            # slide): the trial identifies nothing and no module learns it.
             self._clear_trial()
             return TrialResult(module=-1, created=False, reliability=reliability,
                                action_value_error=trial_errors, n_transitions=n)

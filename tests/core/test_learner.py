@@ -180,6 +180,15 @@ def rolling_module(learner: Learner, state: int, reward: float):
     return module
 
 
+def two_more_modules(learner: Learner) -> int:
+    """Module 0 slides (0.2) when kicked in its state; add module 1 (2.0 rolls) and
+    module 2 (1.35) there. Returns the state."""
+    state = int(learner.behavior.modules[0].visits.sum(axis=1).argmax())
+    learner.behavior.modules.append(rolling_module(learner, state, 2.0))
+    learner.behavior.modules.append(rolling_module(learner, state, 1.35))
+    return state
+
+
 @pytest.mark.parametrize("memory", [0, 4])
 def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
     behavior = dict(config["behavior"], novel_margin=0.5)
@@ -187,63 +196,60 @@ def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
     learner.begin_trial(frame("red", 0.0))
     learner.observe_step(0, 0.2, None, True)            # module 0: a 0.2 slide when kicked
     assert learner.end_trial().module == 0
-    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
-    learner.behavior.modules.append(rolling_module(learner, state, 2.0))  # module 1: 2.0 rolls
+    state = two_more_modules(learner)
     # an object that looks like nothing learnt: 0.8 is 0.6 from the slide (reliability
-    # 0.4 < the margin) and 1.2 from the roll (-0.2, contradicted): unidentified
+    # 0.4), 1.2 from the roll (-0.2, contradicted) and 0.55 from module 2 (0.45): all
+    # below the margin, unidentified
     assert learner.begin_trial(frame("blue", 0.0)).state == state
     learner.observe_step(0, 0.8, None, True)
     first = learner.end_trial()
-    assert first.module == -1 and first.reliability == pytest.approx([0.4, -0.2])
-    # the same object again: 1.5 fits the roll (0.5, at the margin), not the slide (-0.3)
+    assert first.module == -1 and first.reliability == pytest.approx([0.4, -0.2, 0.45])
+    # the same object again: 1.8 fits the roll best (0.8), module 2 too (0.55)
     learner.begin_trial(frame("blue", 0.0))
-    learner.observe_step(0, 1.5, None, True)
+    learner.observe_step(0, 1.8, None, True)
     if memory:
         saved = learner.state_dict()
     second = learner.end_trial()
-    assert second.reliability == pytest.approx([-0.3, 0.5])
+    assert second.reliability == pytest.approx([-0.6, 0.8, 0.55])
     if not memory:
         assert second.module == 1 and second.excluded == []
         return
-    # the first trial of this look contradicted module 1: only it explains the second
-    # trial, which is left unidentified
-    assert second.module == -1 and second.excluded == [1]
-    assert learner.behavior.modules[1].visits[state, 0] == 3      # nothing learnt
+    # the first trial of this look contradicted module 1: the trial goes to module 2
+    assert second.module == 2 and second.excluded == [1]
+    assert learner.behavior.modules[1].visits[state, 0] == 3      # module 1 learnt nothing
+    assert learner._unidentified == []                            # identified: forgotten
     # a checkpoint taken within the trial remembers the first trial
     again = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
     again.load_state_dict(saved)
     assert again.end_trial().excluded == [1]
-    # another look is another object: nothing is ruled out for it
-    learner.begin_trial(frame("yellow", 0.0))
-    learner.observe_step(0, 1.5, None, True)
-    third = learner.end_trial()
-    assert third.module == 1 and third.excluded == []
-    # the blue object's second trial contradicted module 0: both are ruled out for it now
-    assert [sorted(c) for _, c in learner._unidentified] == [[1], [0]]
 
 
-def test_an_identified_trial_forgets_the_remembered_trials_of_its_look(config):
+def test_what_an_unidentified_trial_ruled_out_holds_only_for_its_look(config):
     behavior = dict(config["behavior"], novel_margin=0.5)
     learner = Learner(dict(config, behavior=behavior, unidentified_memory=4), seed=0)
     learner.begin_trial(frame("red", 0.0))
-    learner.observe_step(0, 0.2, None, True)            # module 0: a 0.2 slide
+    learner.observe_step(0, 0.2, None, True)
     learner.end_trial()
-    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
-    learner.behavior.modules.append(rolling_module(learner, state, 2.0))
-    for colour in ("blue", "yellow"):                   # 0.4 and -0.2: unidentified
-        learner.begin_trial(frame(colour, 0.0))
-        learner.observe_step(0, 0.8, None, True)
-        assert learner.end_trial().module == -1
-    # blue again, a 0.3 slide (0.9 for module 0): identified, its look now learnt
-    learner.begin_trial(frame("blue", 0.0))
-    learner.observe_step(0, 0.3, None, True)
-    summary = learner.end_trial()
-    assert summary.module == 0 and summary.excluded == [1]
-    # the yellow object's trial is still remembered, the blue one's is not
-    assert len(learner._unidentified) == 1
-    learner.begin_trial(frame("yellow", 0.0))
-    learner.observe_step(0, 1.5, None, True)            # fits only module 1, ruled out
+    two_more_modules(learner)
+    learner.begin_trial(frame("blue", 0.0))             # unidentified, module 1 contradicted
+    learner.observe_step(0, 0.8, None, True)
     assert learner.end_trial().module == -1
+    # another look is another object: nothing is ruled out for it
+    learner.begin_trial(frame("yellow", 0.0))
+    learner.observe_step(0, 1.8, None, True)
+    summary = learner.end_trial()
+    assert summary.module == 1 and summary.excluded == []
+    assert len(learner._unidentified) == 1
+    # the blue object again, a 2.4 roll: module 1 (Q 1.95 since the yellow trial; its
+    # targets 2.0, 2.0, 2.0, 1.8 spread by 0.087, spread_tolerance) 1 - (0.45 - 0.087),
+    # module 2 -0.05, module 0 -1.2: only the ruled-out module explains it, so the
+    # trials disagree and this one decides as usual
+    learner.begin_trial(frame("blue", 0.0))
+    learner.observe_step(0, 2.4, None, True)
+    summary = learner.end_trial()
+    spread = float(np.std([2.0, 2.0, 2.0, 1.8]))
+    assert summary.reliability == pytest.approx([-1.2, 1.0 - (0.45 - spread), -0.05])
+    assert summary.excluded == [1] and summary.module == 1
 
 
 def test_unidentified_memory_keeps_the_last_trials(config):

@@ -408,8 +408,8 @@ def two_modules() -> MultiModuleRL:
     # 1.2: the slide module 1 - 1.0 = 0.0, the roll module 1 - 0.3 = 0.7
     pytest.param(1.2, [], 1, id="the-gate-takes-the-most-reliable"),
     pytest.param(1.2, [1], 0, id="an-excluded-module-is-not-a-candidate"),
-    # 1.5: slide -0.3, roll 1.0: only the excluded module explains it
-    pytest.param(1.5, [1], -1, id="only-the-excluded-explains-it-unidentified"),
+    # 1.5: slide -0.3, roll 1.0: only the excluded module explains it, and it decides
+    pytest.param(1.5, [1], 1, id="only-the-excluded-explains-it-as-usual"),
     # 3.0: slide -1.8, roll -0.5: nothing explains it, a new behaviour
     pytest.param(3.0, [1], 2, id="nothing-explains-it-a-new-module"),
 ])
