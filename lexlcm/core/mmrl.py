@@ -460,6 +460,12 @@ class MultiModuleRL(BehaviorLearner):
             times when kicked obliquely, then slid), is the pose's other outcome,
             not another object. A second contradicting transition counts both.
             ``None``: every transition counts.
+        outlier_shortfall: with ``outlier_visits``, the visits bound does not apply
+            when the object went less far than the module predicts (the target is
+            below its Q): a kick that fails to roll the object in a pose where it
+            usually rolls is the common noise of the kick, however often the pose
+            has rolled (a car's module that rolled the car five times in state 5
+            keeps the trial of its sixth kick there, a slide).
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -534,6 +540,10 @@ class MultiModuleRL(BehaviorLearner):
                                 "than this many times and its target is within the "
                                 "module's value range; null = every transition counts",
                                 low=1, nullable=True),
+        "outlier_shortfall": Param(bool, False, "with outlier_visits, a lone contradicting "
+                                   "transition in which the object went less far than "
+                                   "the module predicts is not counted however often the "
+                                   "pair was learnt"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
@@ -551,6 +561,7 @@ class MultiModuleRL(BehaviorLearner):
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
                  range_spread: bool = False, immature_keeps: bool = False,
                  novel_margin: float | None = None, outlier_visits: int | None = None,
+                 outlier_shortfall: bool = False,
                  trial_error: str = "pair_mean",
                  vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
@@ -574,6 +585,7 @@ class MultiModuleRL(BehaviorLearner):
         self.immature_keeps = immature_keeps
         self.novel_margin = novel_margin
         self.outlier_visits = outlier_visits
+        self.outlier_shortfall = outlier_shortfall
         self.trial_error = trial_error
         self.lenient_all = lenient_all
         self.vi_tolerance = vi_tolerance
@@ -937,9 +949,10 @@ class MultiModuleRL(BehaviorLearner):
         t = int(contradicting[0])
         module = self.modules[m]
         s, a = self._states[t], self._actions[t]
-        if module.visits[s, a] >= self.outlier_visits:
-            return errors
         target = self._trial_target(module, t)
+        shortfall = self.outlier_shortfall and target < module.q[s, a]
+        if module.visits[s, a] >= self.outlier_visits and not shortfall:
+            return errors
         lo, hi = module.value_range(self.range_spread)
         if not lo <= target <= hi:
             return errors

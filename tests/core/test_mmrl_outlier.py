@@ -26,9 +26,9 @@ def car_module() -> LearningModule:
     return module
 
 
-def learner(outlier_visits) -> MultiModuleRL:
+def learner(outlier_visits, outlier_shortfall=False) -> MultiModuleRL:
     rl = MultiModuleRL(n_states=2, n_actions=2, seed=0, outlier_visits=outlier_visits,
-                       trial_error="transition_max")
+                       outlier_shortfall=outlier_shortfall, trial_error="transition_max")
     rl.modules.append(car_module())
     return rl
 
@@ -94,3 +94,31 @@ def test_the_kept_trial_teaches_the_module_the_poses_other_outcome():
     # their standard deviation sqrt(mean of squares - mean^2) = 0.9203: the spread now
     # tolerated there (spread_tolerance)
     assert module.target_spread[0, KICK] == pytest.approx(0.920258, abs=1e-6)
+
+
+# --- outlier_shortfall: a failed roll is forgiven however often the pose rolled
+@pytest.mark.parametrize("shortfall, reward, reliability", [
+    # a slide (0.1) where the module rolled 2.2 on average: 3 visits, not below 3, but
+    # the object went less far than predicted: not counted
+    pytest.param(True, 0.1, 1.0 - 0.0, id="shortfall-forgiven"),
+    pytest.param(False, 0.1, 1.0 - 2.1, id="without-it-the-visits-bound-holds"),
+    # a 2.0 m roll in state 1, where it slid 0.1 three times: within the range [0, 2.2],
+    # but the object went farther than predicted, so the visits bound holds: counted
+    pytest.param(True, 2.0, 1.0 - 1.9, id="farther-than-predicted-counts"),
+])
+def test_outlier_shortfall(shortfall, reward, reliability):
+    rl = learner(3, outlier_shortfall=shortfall)
+    rl.begin_trial(0)
+    rl.observe(1, MOVE, 0.0, 1, False)                 # error 0
+    state = 0 if reward < 1.0 else 1
+    info = rl.observe(state, KICK, reward, -1, True)
+    assert info.reliability[0] == pytest.approx(reliability)
+
+
+def test_outlier_shortfall_still_needs_the_target_within_range():
+    # a target of -0.5 in state 0 falls short of Q = 2.2 but lies outside the module's
+    # range [0, 2.2]: counted (|-0.5 - 2.2| = 2.7)
+    rl = learner(3, outlier_shortfall=True)
+    rl.begin_trial(0)
+    info = rl.observe(0, KICK, -0.5, -1, True)
+    assert info.reliability[0] == pytest.approx(1.0 - 2.7)
