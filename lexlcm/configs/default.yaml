@@ -64,10 +64,18 @@ learner:
   #   0.7-0.9 m, taken by the box's module), at 0.5 or more in 41 of 510. Chosen from
   #   those logs; all criteria on 40 of seeds 0-49 (with 0.25: 38) and on 9 of seeds
   #   50-59, held out (8); UV + edge >= 0.9 at trial 12 on 24 of 30 seeds (21).
+  # - outlier_shortfall (session 8): the lone contradicting transition is not counted
+  #   whatever the visits when the object went less far than the module predicts (a
+  #   failed roll is the kick's common noise; a sliding object does not roll): UV +
+  #   edge seed 9's new car kept by the car's module after one slide in state 5, where
+  #   it had rolled five times. Over seeds 0-19 and 60-69 (held out) of the default and
+  #   of UV + edge it changed that one decision: UV + edge >= 0.9 at trial 12 on 26 of
+  #   30 (25), the default's criteria as before (25 of 30).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
-             immature_keeps: true, novel_margin: 0.5, outlier_visits: 6}
+             immature_keeps: true, novel_margin: 0.5, outlier_visits: 6,
+             outlier_shortfall: true}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
