@@ -81,7 +81,8 @@ class TrialSummary:
     #: with ``lookalikes_all_frames``: the modules only later frames looked like
     later_lookalikes: list[int] = field(default_factory=list)
     #: with ``unidentified_memory``: the modules an earlier, unidentified trial of an
-    #: object that looked the same contradicted (not candidates for this trial)
+    #: object that looked the same contradicted (they take this trial only when no
+    #: other module explains it)
     excluded: list[int] = field(default_factory=list)
 
 
@@ -223,7 +224,8 @@ class Learner:
                      if k not in self._lookalikes]
         # An object that looks like nothing learnt (no suggestion, no lookalike in any
         # frame) and like a remembered unidentified trial is that trial's object: the
-        # behaviours that trial contradicted are ruled out (unidentified_memory).
+        # behaviours that trial contradicted yield to any other that explains this one
+        # (unidentified_memory).
         unfamiliar = (self.unidentified_memory > 0 and self._suggested is None
                       and not self._lookalikes and not later and bool(self._trial_features))
         same = self._remembered(self._trial_features) if unfamiliar else []

@@ -351,8 +351,8 @@ class BehaviorLearner(Plugin):
                   excluded: Sequence[int] = ()) -> TrialResult:
         """Assign the trial to a behaviour and learn from it; ``lookalikes`` adds the
         modules the object looked like in the trial's later frames; ``excluded`` are
-        behaviours the same object contradicted in an earlier trial, which this one
-        cannot be assigned to."""
+        behaviours the same object contradicted in an earlier trial, which take this
+        one only when no other behaviour explains it."""
         raise NotImplementedError
 
     def state_dict(self) -> dict[str, Any]:
