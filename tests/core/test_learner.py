@@ -180,6 +180,21 @@ def rolling_module(learner: Learner, state: int, reward: float):
     return module
 
 
+def sliding_learner(config, memory: int) -> Learner:
+    """A learner (novel_margin 0.5) whose module 0 learnt one red object's 0.2 slide."""
+    behavior = dict(config["behavior"], novel_margin=0.5)
+    learner = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
+    assert kick_trial(learner, "red", 0.2).module == 0
+    return learner
+
+
+def kick_trial(learner: Learner, colour: str, reward: float, *, end: bool = True):
+    """One trial of a drawn object: kicked at once for ``reward``, and lost."""
+    learner.begin_trial(frame(colour, 0.0))
+    learner.observe_step(0, reward, None, True)
+    return learner.end_trial() if end else None
+
+
 def two_more_modules(learner: Learner) -> int:
     """Module 0 slides (0.2) when kicked in its state; add module 1 (2.0 rolls) and
     module 2 (1.35) there. Returns the state."""
@@ -191,24 +206,17 @@ def two_more_modules(learner: Learner) -> int:
 
 @pytest.mark.parametrize("memory", [0, 4])
 def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
-    behavior = dict(config["behavior"], novel_margin=0.5)
-    learner = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
-    learner.begin_trial(frame("red", 0.0))
-    learner.observe_step(0, 0.2, None, True)            # module 0: a 0.2 slide when kicked
-    assert learner.end_trial().module == 0
+    learner = sliding_learner(config, memory)
     state = two_more_modules(learner)
     # an object that looks like nothing learnt: 0.8 is 0.6 from the slide (reliability
     # 0.4), 1.2 from the roll (-0.2, contradicted) and 0.55 from module 2 (0.45): all
     # below the margin, unidentified
-    assert learner.begin_trial(frame("blue", 0.0)).state == state
-    learner.observe_step(0, 0.8, None, True)
-    first = learner.end_trial()
+    assert learner.perception.perceive(frame("blue", 0.0)).state == state
+    first = kick_trial(learner, "blue", 0.8)
     assert first.module == -1 and first.reliability == pytest.approx([0.4, -0.2, 0.45])
     # the same object again: 1.8 fits the roll best (0.8), module 2 too (0.55)
-    learner.begin_trial(frame("blue", 0.0))
-    learner.observe_step(0, 1.8, None, True)
-    if memory:
-        saved = learner.state_dict()
+    kick_trial(learner, "blue", 1.8, end=False)
+    saved = learner.state_dict()
     second = learner.end_trial()
     assert second.reliability == pytest.approx([-0.6, 0.8, 0.55])
     if not memory:
@@ -219,47 +227,32 @@ def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
     assert learner.behavior.modules[1].visits[state, 0] == 3      # module 1 learnt nothing
     assert learner._unidentified == []                            # identified: forgotten
     # a checkpoint taken within the trial remembers the first trial
-    again = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
+    again = Learner(learner.config, seed=0)
     again.load_state_dict(saved)
     assert again.end_trial().excluded == [1]
 
 
 def test_what_an_unidentified_trial_ruled_out_holds_only_for_its_look(config):
-    behavior = dict(config["behavior"], novel_margin=0.5)
-    learner = Learner(dict(config, behavior=behavior, unidentified_memory=4), seed=0)
-    learner.begin_trial(frame("red", 0.0))
-    learner.observe_step(0, 0.2, None, True)
-    learner.end_trial()
+    learner = sliding_learner(config, 4)
     two_more_modules(learner)
-    learner.begin_trial(frame("blue", 0.0))             # unidentified, module 1 contradicted
-    learner.observe_step(0, 0.8, None, True)
-    assert learner.end_trial().module == -1
+    # unidentified, module 1 contradicted
+    assert kick_trial(learner, "blue", 0.8).module == -1
     # another look is another object: nothing is ruled out for it
-    learner.begin_trial(frame("yellow", 0.0))
-    learner.observe_step(0, 1.8, None, True)
-    summary = learner.end_trial()
+    summary = kick_trial(learner, "yellow", 1.8)
     assert summary.module == 1 and summary.excluded == []
     assert len(learner._unidentified) == 1
     # the blue object again, a 2.4 roll: module 1 (Q 1.95 since the yellow trial; its
     # targets 2.0, 2.0, 2.0, 1.8 spread by 0.087, spread_tolerance) 1 - (0.45 - 0.087),
     # module 2 -0.05, module 0 -1.2: only the ruled-out module explains it, so the
     # trials disagree and this one decides as usual
-    learner.begin_trial(frame("blue", 0.0))
-    learner.observe_step(0, 2.4, None, True)
-    summary = learner.end_trial()
+    summary = kick_trial(learner, "blue", 2.4)
     spread = float(np.std([2.0, 2.0, 2.0, 1.8]))
     assert summary.reliability == pytest.approx([-1.2, 1.0 - (0.45 - spread), -0.05])
     assert summary.excluded == [1] and summary.module == 1
 
 
 def test_unidentified_memory_keeps_the_last_trials(config):
-    behavior = dict(config["behavior"], novel_margin=0.5)
-    learner = Learner(dict(config, behavior=behavior, unidentified_memory=2), seed=0)
-    learner.begin_trial(frame("red", 0.0))
-    learner.observe_step(0, 0.2, None, True)
-    learner.end_trial()
+    learner = sliding_learner(config, 2)
     for _ in range(3):                                  # three unidentified trials
-        learner.begin_trial(frame("blue", 0.0))
-        learner.observe_step(0, 0.8, None, True)        # reliability 0.4 < 0.5
-        assert learner.end_trial().module == -1
+        assert kick_trial(learner, "blue", 0.8).module == -1   # reliability 0.4 < 0.5
     assert len(learner._unidentified) == 2
