@@ -19,6 +19,12 @@ learner:
   # its frames, not only the first (a cylinder first seen end-on, its white cap, looks
   # like nothing learnt; from the side it looks like the cylinder)
   lookalikes_all_frames: true
+  # the last 8 trials of unfamiliar-looking objects that identified nothing are
+  # remembered, with the modules they contradicted; a later trial of the same look
+  # gives those modules up for another that identifies it (reliability >= the
+  # novel_margin below) (session 9: UV + edge seed 0's new cylinder, whose first trial
+  # contradicted the car's module, is no longer learnt as the car; docs/results.md)
+  unidentified_memory: 8
   features: {type: uv_histogram, bins: 16}
   # Table 1: gamma 0.3, DQ_threshold 1.0. Beyond the paper (docs/behavior_learning.md),
   # each measured in the PyBullet world over seeds 0-4 (docs/results.md):
@@ -71,11 +77,19 @@ learner:
   #   it had rolled five times. Over seeds 0-19 and 60-69 (held out) of the default and
   #   of UV + edge it changed that one decision: UV + edge >= 0.9 at trial 12 on 26 of
   #   30 (25), the default's criteria as before (25 of 30).
+  # - keep_lookalikes (session 9): in a trial that starts without a suggested module,
+  #   the modules the object looked like in any frame are the prior as the suggestion
+  #   would be: the most reliable of them that the trial does not contradict keeps it
+  #   (default seed 65: a cylinder's trial of short pushes, whose later frames looked
+  #   like the cylinder, went to the box's module at 0.32 against the cylinder's 0.03,
+  #   and the box's module kept the cylinder's look). Over seeds 0-19 and 60-89 it
+  #   changed a decision in 13 of 100 runs; the default's criteria on 3 more seeds
+  #   (15, 60, 65), UV + edge >= 0.9 at trial 12 on as many (77 fixed, 67 broken).
   behavior: {type: multi_module_rl, gamma: 0.3, dq_threshold: 1.0, spread_tolerance: true,
              try_lookalikes: true, unfamiliar_epsilon: 1.0, untried_lookalikes: true,
              trial_error: transition_max, explore_visits: 3, range_spread: true,
              immature_keeps: true, novel_margin: 0.5, outlier_visits: 6,
-             outlier_shortfall: true}
+             outlier_shortfall: true, keep_lookalikes: true}
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;

@@ -466,6 +466,13 @@ class MultiModuleRL(BehaviorLearner):
             usually rolls is the common noise of the kick, however often the pose
             has rolled (a car's module that rolled the car five times in state 5
             keeps the trial of its sixth kick there, a slide).
+        keep_lookalikes: in a trial without a suggested module, the modules the
+            object looked like in any of its frames (``lookalikes`` of
+            :meth:`begin_trial` and :meth:`end_trial`) stand for the suggestion: the
+            most reliable of them whose reliability is not below zero keeps the trial,
+            even if a module the object never looked like is more reliable (a
+            cylinder first seen end-on, then from the side, whose short pushes a car's
+            module explains a little better than the cylinder's).
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -546,6 +553,10 @@ class MultiModuleRL(BehaviorLearner):
                                    "pair was learnt"),
         "keep_suggested": Param(bool, True, "at the end of a trial the suggested (photometric) "
                                 "module keeps the trial unless its reliability is below zero"),
+        "keep_lookalikes": Param(bool, False, "in a trial without a suggested module, the "
+                                 "modules the object looked like in some frame are the "
+                                 "photometric prior instead: the most reliable of them that "
+                                 "the trial does not contradict keeps it"),
         "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
                               low_open=True),
         "vi_max_iterations": Param(int, 1000, "value iteration sweep limit", low=1),
@@ -557,7 +568,8 @@ class MultiModuleRL(BehaviorLearner):
                  identify_unfamiliar: bool = False, identify_gamma: float = 0.7,
                  explore_visits: int = 1,
                  min_visits: int = 3, grace_trials: int = 3, lenient_all: bool = False,
-                 keep_suggested: bool = True, try_lookalikes: bool = False,
+                 keep_suggested: bool = True, keep_lookalikes: bool = False,
+                 try_lookalikes: bool = False,
                  spread_tolerance: bool = False, untried_lookalikes: bool = False,
                  range_spread: bool = False, immature_keeps: bool = False,
                  novel_margin: float | None = None, outlier_visits: int | None = None,
@@ -578,6 +590,7 @@ class MultiModuleRL(BehaviorLearner):
         self.min_visits = min_visits
         self.grace_trials = grace_trials
         self.keep_suggested = keep_suggested
+        self.keep_lookalikes = keep_lookalikes
         self.try_lookalikes = try_lookalikes
         self.spread_tolerance = spread_tolerance
         self.untried_lookalikes = untried_lookalikes
@@ -803,7 +816,10 @@ class MultiModuleRL(BehaviorLearner):
             candidates = reliability.copy()
             candidates[ruled_out] = np.nan
             others = self._gate(candidates, self._current)
-            if others is None or np.isnan(candidates[others]) or candidates[others] < 0.0:
+            # The object looks like nothing learnt, so another module explains the
+            # trial only as well as would identify it (novel_margin).
+            enough = 0.0 if self.novel_margin is None else self.novel_margin
+            if others is None or np.isnan(candidates[others]) or candidates[others] < enough:
                 # no other module explains the trial: the two trials disagree, and the
                 # evidence of this one decides as usual
                 candidates, ruled_out = reliability, []
@@ -814,6 +830,14 @@ class MultiModuleRL(BehaviorLearner):
             # not contradict it (reliability >= 0) does not move the trial to another
             # module that fits about as well. Evidence against it (< 0) still does.
             best = s
+        if self.keep_lookalikes and self._suggested is None:
+            # No module was trusted at the start, but the object looked like some
+            # modules' objects in its frames (seen from another side during the
+            # trial): they are the photometric prior, as the suggestion would be.
+            fits = [m for m in self._lookalikes if m not in ruled_out
+                    and not np.isnan(reliability[m]) and reliability[m] >= 0.0]
+            if fits:
+                best = max(fits, key=lambda m: reliability[m])
         immature = (self.immature_keeps and s is not None
                     and self.modules[s].n_trials < self.grace_trials)
         if immature:

@@ -427,6 +427,25 @@ def test_excluded_modules(reward, excluded, expected):
         4 if expected == 0 else 3, 4 if expected == 1 else 3]
 
 
+@pytest.mark.parametrize("reward, expected", [
+    # 0.9: slide 1 - 0.7 = 0.3 reaches the margin 0.25: it identifies the trial
+    pytest.param(0.9, 0, id="another-module-identifies-it"),
+    # 1.2: slide 0.0 explains it, but below the margin; roll 0.7: the trial's own
+    # evidence decides (without the margin the slide would win, then identify nothing)
+    pytest.param(1.2, 1, id="another-module-explains-it-too-weakly-to-identify"),
+])
+def test_excluded_modules_yield_only_to_a_module_that_identifies(reward, expected):
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(0, 1.5), novel_margin=0.25)
+    learner.begin_trial(None)
+    learner.observe(0, KICK, reward, -1, True)
+    result = learner.end_trial(excluded=[1])
+    assert result.reliability[:2] == pytest.approx([1.0 - abs(reward - 0.2),
+                                                    1.0 - abs(reward - 1.5)])
+    assert result.module == expected and not result.created
+    assert [m.visits[0, KICK] for m in learner.modules] == [
+        4 if expected == 0 else 3, 4 if expected == 1 else 3]
+
+
 def test_an_excluded_suggestion_does_not_keep_the_trial():
     learner = two_modules()
     learner.begin_trial(1)                      # photometrically the rolling module's object
@@ -443,3 +462,46 @@ def test_excluded_must_be_existing_modules():
     learner.observe(0, KICK, 0.2, -1, True)
     with pytest.raises(ValueError, match="excluded must be modules in 0..1, got 2"):
         learner.end_trial(excluded=[2])
+
+
+# --- keep_lookalikes: without a suggestion, the modules the object looked like are the prior
+@pytest.mark.parametrize("keep, reward, begin, later, expected", [
+    # a kick worth 1.2: slide 1 - 1.0 = 0.0, roll 1 - 0.3 = 0.7
+    pytest.param(False, 1.2, [], [0], 1, id="off-the-gate-takes-the-most-reliable"),
+    pytest.param(True, 1.2, [], [0], 0, id="a-later-lookalike-that-explains-it-keeps-it"),
+    pytest.param(True, 1.2, [0], [], 0, id="a-first-frame-lookalike-too"),
+    pytest.param(True, 1.2, [], [], 1, id="no-lookalike-the-gate-decides"),
+    # 1.5: slide -0.3: the lookalike is contradicted and the gate decides
+    pytest.param(True, 1.5, [], [0], 1, id="a-contradicted-lookalike-does-not"),
+])
+def test_keep_lookalikes(keep, reward, begin, later, expected):
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(0, 1.5), keep_lookalikes=keep)
+    learner.begin_trial(None, lookalikes=begin)
+    learner.observe(0, KICK, reward, -1, True)
+    result = learner.end_trial(later)
+    assert result.reliability == pytest.approx([1.0 - abs(reward - 0.2), 1.0 - abs(reward - 1.5)])
+    assert result.module == expected and not result.created
+    assert [m.visits[0, KICK] for m in learner.modules] == [
+        4 if expected == 0 else 3, 4 if expected == 1 else 3]
+
+
+def test_keep_lookalikes_takes_the_most_reliable_lookalike():
+    # a kick worth 1.0: modules learnt 0.2, 0.9 and 1.5 give 0.2, 0.9 and 0.5
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(0, 0.9),
+                           module_knowing(0, 1.5), keep_lookalikes=True)
+    learner.begin_trial(None, lookalikes=[0])
+    learner.observe(0, KICK, 1.0, -1, True)
+    assert learner.end_trial([2]).module == 2
+
+
+def test_keep_lookalikes_leaves_a_suggested_trial_to_keep_suggested():
+    # suggested module 1 is contradicted (1 - |0.2 - 1.5| < 0); the lookalike 0 is not
+    # the prior of a trial that had a suggestion, so the gate decides: still module 0,
+    # the only one that explains it; with a third module more reliable it would win
+    learner = learner_with(module_knowing(0, 0.2), module_knowing(0, 1.5),
+                           module_knowing(0, 0.35), keep_lookalikes=True)
+    learner.begin_trial(1, lookalikes=[1, 0])
+    learner.observe(0, KICK, 0.3, -1, True)
+    result = learner.end_trial()
+    assert result.reliability == pytest.approx([0.9, -0.2, 0.95])
+    assert result.module == 2
