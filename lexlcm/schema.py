@@ -68,7 +68,8 @@ LEARNER_PARAMS: dict[str, Param] = {
                                  "objects that identified no behaviour (their frames and the "
                                  "modules they contradicted); a later trial of an object that "
                                  "looks like one of them goes to those modules only when no "
-                                 "other module explains it (0 = off)", low=0, high=1000),
+                                 "other module explains it at least as well as novel_margin "
+                                 "asks (0 = off)", low=0, high=1000),
     "relearn_repeats": Param(int, 0, "when a trial's behaviour decisively contradicts the "
                              "photometric choice it started with, train the behaviour "
                              "categoriser on each frame up to this many more times, until it "

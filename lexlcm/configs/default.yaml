@@ -80,7 +80,7 @@ learner:
   # - keep_lookalikes (session 9): in a trial that starts without a suggested module,
   #   the modules the object looked like in any frame are the prior as the suggestion
   #   would be: the most reliable of them that the trial does not contradict keeps it
-  #   (default seed 65: a cylinder's trial of short pushes, whose later frames looked
+  #   (default seed 65: a cylinder trial of short kicks, whose later frames looked
   #   like the cylinder, went to the box's module at 0.32 against the cylinder's 0.03,
   #   and the box's module kept the cylinder's look). Over seeds 0-19 and 60-89 it
   #   changed a decision in 13 of 100 runs; the default's criteria on 3 more seeds
