@@ -471,8 +471,9 @@ class MultiModuleRL(BehaviorLearner):
             :meth:`begin_trial` and :meth:`end_trial`) stand for the suggestion: the
             most reliable of them whose reliability is not below zero keeps the trial,
             even if a module the object never looked like is more reliable (a
-            cylinder first seen end-on, then from the side, whose short pushes a car's
-            module explains a little better than the cylinder's).
+            cylinder that looked like nothing learnt at first and like the cylinder
+            later in the trial, whose short kicks the box's module explains better
+            than the cylinder's).
         keep_suggested: at the end of a trial, the suggested module keeps the trial
             when its reliability is not below zero, even if another module is more
             reliable (the photometric choice is the prior; only contrary evidence
@@ -783,16 +784,18 @@ class MultiModuleRL(BehaviorLearner):
         ``lookalikes`` are modules the object looked like in frames after the
         first (the robot saw it from other sides during the trial); they join
         those given to :meth:`begin_trial`, after them, for the choice of a
-        lookalike when no module explains the trial.
+        lookalike when no module explains the trial (and, with ``keep_lookalikes``,
+        for the module that keeps a trial that had no suggestion).
 
         ``excluded`` are modules that the same object contradicted (reliability
         below zero) in an earlier trial that identified nothing (the learner's
         ``unidentified_memory``). The paper takes all the data of one interaction
         to come from one object; a behaviour that one trial of the object rules
-        out is not its behaviour in the next while another one explains it. The
-        gate decides among the other modules; when none of them explains the trial
-        (all below zero or without evidence), the two trials disagree and this
-        one's evidence decides as if nothing were excluded.
+        out is not its behaviour in the next while another one explains it as well
+        as would identify an object that looks like nothing learnt (reliability at
+        least ``novel_margin``, or 0 without one). The gate decides among the other
+        modules; when none of them does (below that, or without evidence), the two
+        trials disagree and this one's evidence decides as if nothing were excluded.
 
         Raises:
             RuntimeError: no trial is running.
