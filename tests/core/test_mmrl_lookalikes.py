@@ -495,9 +495,10 @@ def test_keep_lookalikes_takes_the_most_reliable_lookalike():
 
 
 def test_keep_lookalikes_leaves_a_suggested_trial_to_keep_suggested():
-    # suggested module 1 is contradicted (1 - |0.2 - 1.5| < 0); the lookalike 0 is not
-    # the prior of a trial that had a suggestion, so the gate decides: still module 0,
-    # the only one that explains it; with a third module more reliable it would win
+    # a kick worth 0.3: the suggested module 1 is contradicted (1 - 1.2 = -0.2), the
+    # lookalike 0 explains it (0.9), module 2 best (0.95). The trial had a suggestion,
+    # so keep_lookalikes does not apply and the gate takes module 2 (were the key
+    # applied, the lookalike 0 would keep it)
     learner = learner_with(module_knowing(0, 0.2), module_knowing(0, 1.5),
                            module_knowing(0, 0.35), keep_lookalikes=True)
     learner.begin_trial(1, lookalikes=[1, 0])
