@@ -230,8 +230,7 @@ class Learner:
                       and not self._lookalikes and not later and bool(self._trial_features))
         same = self._remembered(self._trial_features) if unfamiliar else []
         excluded = sorted({m for i in same for m in self._unidentified[i][1]})
-        result = self.behavior.end_trial(later, excluded) if excluded \
-            else self.behavior.end_trial(later)
+        result = self.behavior.end_trial(later, excluded)
         module = int(result.module)
         reliability = np.asarray(result.reliability, dtype=np.float64)
         if unfamiliar:
