@@ -29,13 +29,21 @@ import os
 import sys
 from typing import Any
 
-from lexlcm import conversions as conv
-from lexlcm import faults
-from lexlcm.config import Config, load_from_args
+from lexlcm.bus import conversions as conv
+from lexlcm.bus import faults
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    HeartbeatMonitor,
+    Node,
+    Replier,
+)
+from lexlcm.config.loader import Config, load_from_args
 from lexlcm.errors import ConfigError
 from lexlcm.msgs import action_t, step_result_t, trial_event_t, world_control_t
-from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL,
-                         HeartbeatMonitor, Node, Replier)
 
 log = logging.getLogger("lexlcm.world")
 

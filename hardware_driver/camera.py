@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from lexlcm.conversions import image_to_msg, now_utime
+from lexlcm.bus.conversions import image_to_msg, now_utime
 from lexlcm.errors import HardwareError
 from lexlcm.msgs import camera_frame_t
 
@@ -330,13 +330,13 @@ def open_camera(source: str, config: Any) -> Camera:
 
 
 def frame_to_msg(frame: Frame, *, frame_seq: int, trial_id: int = -1) -> camera_frame_t:
-    """A :class:`Frame` as a ``camera_frame_t`` (rgb8 through :func:`lexlcm.conversions.image_to_msg`)."""
+    """A :class:`Frame` as a ``camera_frame_t`` (rgb8 through :func:`lexlcm.bus.conversions.image_to_msg`)."""
     if frame.encoding == "rgb8":
         return image_to_msg(frame.pixels, frame_seq=frame_seq, camera_utime=frame.camera_utime,
                             trial_id=trial_id)
     if frame.encoding != "uyvy":
         raise ValueError(f"unknown frame encoding {frame.encoding!r}")
-    # lexlcm.conversions has no uyvy writer (only its reader); these are the same
+    # lexlcm.bus.conversions has no uyvy writer (only its reader); these are the same
     # fields image_to_msg fills, with 2 bytes per pixel.
     pixels = np.ascontiguousarray(frame.pixels, dtype=np.uint8)
     if pixels.ndim != 3 or pixels.shape[2] != 2:

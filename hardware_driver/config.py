@@ -1,7 +1,7 @@
 """Driver parameters: the spec (:data:`DRIVER_PARAMS`) and the validated values (:class:`DriverConfig`).
 
 The ``driver:`` YAML section is one flat mapping checked key by key by
-:mod:`lexlcm.schema` against :data:`DRIVER_PARAMS`, so a bad value is a
+:mod:`lexlcm.config.schema` against :data:`DRIVER_PARAMS`, so a bad value is a
 :class:`~lexlcm.errors.ConfigError` naming the key path
 (``driver.kicker_baud: expected an integer (one of 9600, ...), got 1234``).
 

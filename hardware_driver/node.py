@@ -37,14 +37,34 @@ from typing import Any
 
 from hardware_driver.camera import Camera, FrameSequencer, frame_to_msg, open_camera
 from hardware_driver.config import DriverConfig
-from hardware_driver.geometry import (IDENTITY, BaseMove, GroundPlaneCamera, approach_move,
-                                      circle_move, displacement)
+from hardware_driver.geometry import (
+    IDENTITY,
+    BaseMove,
+    GroundPlaneCamera,
+    approach_move,
+    circle_move,
+    displacement,
+)
 from hardware_driver.kicker import KickerLink
 from hardware_driver.tracking import ObjectWatch
-from lexlcm.conversions import image_from_msg
+from lexlcm.bus.conversions import image_from_msg
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    Node,
+    Replier,
+)
 from lexlcm.errors import HardwareError
-from lexlcm.msgs import action_t, camera_frame_t, step_result_t, trial_event_t, world_control_t
-from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL, Node, Replier)
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +95,7 @@ class _Trial:
 
 
 class Driver:
-    """The driver's logic on a :class:`~lexlcm.node.Node`.
+    """The driver's logic on a :class:`~lexlcm.bus.node.Node`.
 
     Life cycle: ``open()`` (kicker handshake, camera open and start), ``run()``
     (until stop, SIGINT/SIGTERM or SHUTDOWN), ``close()`` (camera stopped,
@@ -548,7 +568,7 @@ def main(args: Any) -> int:
         HardwareError: a device is missing or failed (one line on the command line).
         ConfigError: a bad config value.
     """
-    from lexlcm.config import load_from_args
+    from lexlcm.config.loader import load_from_args
 
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO,

@@ -131,12 +131,12 @@ def _add_testimages(p: argparse.ArgumentParser) -> None:
 
 #: name -> (module:function, one-line help, argument builder)
 COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] = {
-    "run": ("lexlcm.run:main", "run the paper's experiment: world, learner and caregiver as "
+    "run": ("lexlcm.experiment.run:main", "run the paper's experiment: world, learner and caregiver as "
             "separate processes over LCM, with results and plots", _add_run),
     "world": ("bullet_world.node:main", "the PyBullet world node (headless, lockstep)", _add_world),
-    "learner": ("lexlcm.learner_node:main", "the learner node (perception, behaviour learning, "
+    "learner": ("lexlcm.nodes.learner:main", "the learner node (perception, behaviour learning, "
                 "categorisation, association)", _add_learner),
-    "caregiver": ("lexlcm.caregiver:main", "the caregiver / experiment conductor (scripted, or "
+    "caregiver": ("lexlcm.nodes.caregiver:main", "the caregiver / experiment conductor (scripted, or "
                   "a human on the terminal)", _add_caregiver),
     "driver": ("hardware_driver.node:main", "the real robot's driver: FireFly2 camera and kicker "
                "on the same channels as the world", _add_driver),
@@ -146,10 +146,10 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
                _add_record),
     "replay": ("lexlcm.tools.logtools:replay_main", "play an LCM log back onto the bus",
                _add_replay),
-    "plot": ("lexlcm.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
-    "bench": ("lexlcm.bench:main", "run a benchmark from tools/ and print its figures", _add_bench),
-    "config": ("lexlcm.config_cli:main", "show, check or list configs and plugins", _add_config),
-    "testimages": ("lexlcm.testimages_cli:main", "render the labelled test images of "
+    "plot": ("lexlcm.experiment.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
+    "bench": ("lexlcm.tools.bench:main", "run a benchmark from tools/ and print its figures", _add_bench),
+    "config": ("lexlcm.config.cli:main", "show, check or list configs and plugins", _add_config),
+    "testimages": ("lexlcm.experiment.testimages:main", "render the labelled test images of "
                    "section 3.5 to an .npz file", _add_testimages),
 }
 

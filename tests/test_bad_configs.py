@@ -87,9 +87,9 @@ def test_run_refuses_before_starting_anything(tmp_path, case):
 # ---------------------------------------------------------------------------- security defaults
 
 def test_the_default_config_keeps_lcm_on_this_host():
-    from lexlcm.config import load_config
-    from lexlcm.run import security_notes
-    from lexlcm.transport import resolve_url
+    from lexlcm.bus.transport import resolve_url
+    from lexlcm.config.loader import load_config
+    from lexlcm.experiment.run import security_notes
 
     config = load_config(None)
     assert "ttl=0" in resolve_url(config.data["lcm"]["url"], environ={})
@@ -97,8 +97,8 @@ def test_the_default_config_keeps_lcm_on_this_host():
 
 
 def test_run_warns_when_the_config_opens_the_bus_or_imports_code():
-    from lexlcm.config import load_config
-    from lexlcm.run import security_notes
+    from lexlcm.config.loader import load_config
+    from lexlcm.experiment.run import security_notes
 
     config = load_config(None, ["lcm.url=udpm://239.255.76.67:7667?ttl=1",
                                 "learner.association={type: hebbian, import: json}"])

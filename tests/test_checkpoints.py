@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lexlcm.config import load_config
+from lexlcm.config.loader import load_config
 from lexlcm.core import learner as core
 from lexlcm.core.learner import CURRENT, PREVIOUS, Learner, load_tree, save_tree
 from lexlcm.errors import CheckpointError
@@ -253,7 +253,7 @@ def test_the_learner_refuses_a_damaged_checkpoint_in_one_line(damaged_results):
 
 
 def test_the_learner_resumes_from_the_previous_checkpoint_when_named(damaged_results):
-    from lexlcm.learner_node import resolve_checkpoint
+    from lexlcm.nodes.learner import resolve_checkpoint
 
     directory = damaged_results / "learner" / "checkpoint"
     assert resolve_checkpoint(damaged_results / "learner") == (directory, CURRENT)
@@ -277,8 +277,8 @@ def test_the_caregiver_redoes_what_an_older_checkpoint_does_not_hold(tmp_path):
     """Resuming from previous.json: recorded events past the learner's state are dropped."""
     import lcm
 
-    from lexlcm.caregiver import Caregiver
-    from lexlcm.node import Node
+    from lexlcm.bus.node import Node
+    from lexlcm.nodes.caregiver import Caregiver
 
     config = load_config(None, ["lcm.url=memq://"])
     caregiver = Caregiver(config, tmp_path, node=Node("caregiver", lc=lcm.LCM("memq://"),

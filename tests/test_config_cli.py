@@ -11,7 +11,7 @@ import yaml
 
 from lexlcm import plugins
 from lexlcm.cli import COMMANDS, main
-from lexlcm.config import load_config, parse_override
+from lexlcm.config.loader import load_config, parse_override
 from lexlcm.errors import ConfigError, PluginError
 
 
@@ -114,7 +114,7 @@ def test_duplicate_plugin_name_is_refused():
 
 
 def test_every_shipped_config_validates():
-    from lexlcm.config import shipped_config_names
+    from lexlcm.config.loader import shipped_config_names
     names = shipped_config_names()
     assert "default" in names
     for name in names:

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lexlcm import conversions as conv
+from lexlcm.bus import conversions as conv
 from lexlcm.core.learner import Answer
 from lexlcm.errors import MessageError
 from lexlcm.msgs import camera_frame_t, label_answer_t, label_query_t, learner_status_t

@@ -7,8 +7,13 @@ import json
 import numpy as np
 import pytest
 
-from lexlcm.experiment import (phase1_schedule, phase2_schedule, phase3_schedule, read_events,
-                               summarize)
+from lexlcm.experiment.protocol import (
+    phase1_schedule,
+    phase2_schedule,
+    phase3_schedule,
+    read_events,
+    summarize,
+)
 
 OBJECTS = ["ball", "box", "cylinder", "car"]
 

@@ -1,7 +1,7 @@
 """Issue 7: nothing learned is lost when a process dies, a message is lost, or input is bad.
 
 The first part checks the fault-injection and recovery helpers of
-:mod:`lexlcm.faults` in one process (memq). The second runs the scenarios of
+:mod:`lexlcm.bus.faults` in one process (memq). The second runs the scenarios of
 ``tools/fault_inject.py``: each is a short experiment (``lexlcm run``, three
 processes over host-only udpm) with a fault injected, compared with a clean run
 of the same config and seed made in the same test session: the summary, the
@@ -19,11 +19,11 @@ import lcm
 import numpy as np
 import pytest
 
-from lexlcm import faults
+from lexlcm.bus import faults
+from lexlcm.bus.node import ACTION, CHANNEL_TYPES, STEP_RESULT, Node, Replier
+from lexlcm.bus.transport import decode_exact
 from lexlcm.errors import TransportError
 from lexlcm.msgs import action_t, step_result_t
-from lexlcm.node import ACTION, CHANNEL_TYPES, STEP_RESULT, Node, Replier
-from lexlcm.transport import decode_exact
 
 REPO_DIR = Path(__file__).resolve().parents[1]
 

@@ -12,8 +12,8 @@ from pathlib import Path
 import pytest
 
 import lexlcm.msgs as msgs
-from lexlcm.node import CHANNEL_TYPES
-from lexlcm.transport import decode_exact, fingerprint_of
+from lexlcm.bus.node import CHANNEL_TYPES
+from lexlcm.bus.transport import decode_exact, fingerprint_of
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -13,11 +13,27 @@ import signal
 import lcm
 import pytest
 
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    LABEL,
+    LABEL_ANSWER,
+    LABEL_QUERY,
+    STEP_RESULT,
+    HeartbeatMonitor,
+    Node,
+    Requester,
+)
+from lexlcm.bus.transport import DEFAULT_URL, decode_exact
 from lexlcm.errors import TransportError
-from lexlcm.msgs import action_t, camera_frame_t, label_answer_t, label_query_t, label_t, step_result_t
-from lexlcm.node import (ACTION, CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, STEP_RESULT,
-                         HeartbeatMonitor, Node, Requester)
-from lexlcm.transport import DEFAULT_URL, decode_exact
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    label_answer_t,
+    label_query_t,
+    label_t,
+    step_result_t,
+)
 
 pytestmark = pytest.mark.timeout(120)
 

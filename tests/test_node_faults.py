@@ -9,12 +9,29 @@ import lcm
 import numpy as np
 import pytest
 
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    HEARTBEAT,
+    LABEL,
+    STEP_RESULT,
+    ChannelCounters,
+    HeartbeatMonitor,
+    Node,
+    NodeStopped,
+    Replier,
+    Requester,
+)
+from lexlcm.bus.transport import (
+    DEFAULT_URL,
+    SELF_TEST_CHANNEL,
+    DecodeFailure,
+    MessageDecodeError,
+    decode_exact,
+    resolve_url,
+)
 from lexlcm.errors import TransportError
 from lexlcm.msgs import action_t, camera_frame_t, heartbeat_t, label_t, step_result_t
-from lexlcm.node import (ACTION, CAMERA, HEARTBEAT, LABEL, STEP_RESULT, ChannelCounters,
-                         HeartbeatMonitor, Node, NodeStopped, Replier, Requester)
-from lexlcm.transport import (DEFAULT_URL, SELF_TEST_CHANNEL, DecodeFailure, MessageDecodeError,
-                              decode_exact, resolve_url)
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -598,7 +615,7 @@ def test_decode_problems_are_logged_at_a_limited_rate(caplog, fake_clock):
     lc = lcm.LCM("memq://")
     node = Node("n", lc=lc, clock=fake_clock, heartbeat_period_s=None)
     node.subscribe(STEP_RESULT, step_result_t, lambda ch, m: None)
-    caplog.set_level("WARNING", logger="lexlcm.node")
+    caplog.set_level("WARNING", logger="lexlcm.bus.node")
 
     for _ in range(10):
         lc.publish(STEP_RESULT, b"\x00" * 20)

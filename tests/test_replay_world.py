@@ -9,11 +9,11 @@ import sys
 import lcm
 import pytest
 
-from lexlcm.config import load_config
-from lexlcm.experiment import read_events
-from lexlcm.learner_node import LearnerNode
-from lexlcm.node import Node
-from lexlcm.replay_world import LogWorld, read_recorded_trials, replay_trials
+from lexlcm.bus.node import Node
+from lexlcm.config.loader import load_config
+from lexlcm.experiment.protocol import read_events
+from lexlcm.nodes.learner import LearnerNode
+from lexlcm.nodes.replay_world import LogWorld, read_recorded_trials, replay_trials
 
 SHORT = """\
 extends: default

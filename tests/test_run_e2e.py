@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from lexlcm.config import load_config
-from lexlcm.experiment import read_events
+from lexlcm.config.loader import load_config
+from lexlcm.experiment.protocol import read_events
 
 TINY = """\
 extends: default

@@ -8,7 +8,7 @@ The traffic is the mix of :data:`lexlcm.tools.traffic.DEFAULT_RATES` (30 Hz
 * ``handler``: :meth:`Spy.account` on payloads already in memory - the work
   done inside LCM's handler, i.e. what decides whether LCM's queue overflows;
 * ``memq``: published on ``memq://`` and received through a
-  :class:`~lexlcm.node.Node` raw subscription into the spy (publish + handle +
+  :class:`~lexlcm.bus.node.Node` raw subscription into the spy (publish + handle +
   account), in batches that fit the subscription's queue;
 * ``checks``: the deferred decode checks (:meth:`Spy.check_pending`);
 * ``log``: ``spy --log`` on a log file (read with ``lcm.EventLog``, account,
@@ -69,7 +69,7 @@ def bench_checks(mix: list[tuple[str, bytes]]) -> float:
 def bench_memq(mix: list[tuple[str, bytes]]) -> tuple[float, int]:
     import lcm
 
-    from lexlcm.node import Node
+    from lexlcm.bus.node import Node
 
     lc = lcm.LCM("memq://")
     node = Node("bench_spy", lc=lc, heartbeat_period_s=None)

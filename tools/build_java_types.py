@@ -40,8 +40,8 @@ LCM_DIR = REPO / "lcmtypes"
 DEFAULT_JAR = REPO / "build" / "java" / "lexlcm_types.jar"
 sys.path.insert(0, str(REPO))  # run as a script from a checkout
 
+from lexlcm.bus.transport import decode_exact  # noqa: E402
 from lexlcm.tools.msgtypes import field_lines, type_registry  # noqa: E402
-from lexlcm.transport import decode_exact  # noqa: E402
 
 
 class BuildError(RuntimeError):

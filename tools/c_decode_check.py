@@ -3,14 +3,14 @@
 
 The chain under test is the one a C consumer of our channels would use:
 
-1. a Python :class:`~lexlcm.node.Node` publishes one sample message of every
+1. a Python :class:`~lexlcm.bus.node.Node` publishes one sample message of every
    project type (and one deliberately truncated camera frame) on ``memq://``;
 2. :func:`lexlcm.tools.logtools.record` writes them to a standard LCM log;
 3. a C program, built with ``gcc`` from ``lcm-gen --c`` output and a generated
    ``main``, reads the log with liblcm's ``lcm_eventlog_*`` API, picks the
    decoder by the payload's fingerprint, decodes, and prints every field as
    ``path=value`` lines (:func:`lexlcm.tools.msgtypes.field_lines` format);
-4. the same payloads are decoded in Python (:func:`~lexlcm.transport.decode_exact`)
+4. the same payloads are decoded in Python (:func:`~lexlcm.bus.transport.decode_exact`)
    and the two sets of lines must be identical; the truncated frame must be
    refused by both.
 
@@ -39,9 +39,16 @@ REPO = Path(__file__).resolve().parent.parent
 LCM_DIR = REPO / "lcmtypes"
 sys.path.insert(0, str(REPO))  # run as a script from a checkout
 
-from lexlcm.tools.msgtypes import (BYTE_TYPES, PRIMITIVE_SIZES, field_lines, fields_of,  # noqa: E402
-                                   lookup, nested_type, type_registry)
-from lexlcm.transport import MessageDecodeError, decode_exact  # noqa: E402
+from lexlcm.bus.transport import MessageDecodeError, decode_exact  # noqa: E402
+from lexlcm.tools.msgtypes import (  # noqa: E402
+    BYTE_TYPES,
+    PRIMITIVE_SIZES,
+    field_lines,
+    fields_of,
+    lookup,
+    nested_type,
+    type_registry,
+)
 
 
 class CheckError(RuntimeError):
@@ -226,7 +233,7 @@ def write_sample_log(path: Path) -> int:
     """
     import lcm
 
-    from lexlcm.node import Node
+    from lexlcm.bus.node import Node
     from lexlcm.tools.logtools import record
     from lexlcm.tools.traffic import sample_message
 

@@ -176,8 +176,8 @@ class BusWatcher:
     """
 
     def __init__(self, url: str, prefix: str):
+        from lexlcm.bus.node import ACTION, HEARTBEAT, LEARNER_STATUS, STEP_RESULT, Node
         from lexlcm.msgs import action_t, heartbeat_t, learner_status_t, step_result_t
-        from lexlcm.node import ACTION, HEARTBEAT, LEARNER_STATUS, STEP_RESULT, Node
 
         self.node = Node("fault-watcher", url=url, prefix=prefix, heartbeat_period_s=None)
         self.lock = threading.Lock()
@@ -629,8 +629,8 @@ GARBAGE_EXPERIMENT = {"phase1_trials": 12, "phase3_trials": 2}
 @scenario
 def garbage(workdir: Path, n: int = 10_000, seed: int = 11, rate_hz: float = 8000.0) -> Report:
     """``n`` random, truncated, oversize and wrong-type payloads on every channel."""
-    from lexlcm import faults
-    from lexlcm.node import CHANNEL_TYPES, Node
+    from lexlcm.bus import faults
+    from lexlcm.bus.node import CHANNEL_TYPES, Node
 
     report = Report("garbage", f"{n} random, truncated, oversize and wrong-type payloads "
                                "spread over all 10 channels while the experiment runs")
@@ -806,7 +806,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import logging
 
-    logging.getLogger("lexlcm.node").setLevel(logging.ERROR)  # the flood's refusals
+    logging.getLogger("lexlcm.bus.node").setLevel(logging.ERROR)  # the flood's refusals
     workdir = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="lexlcm-faults-"))
     reports = []
     try:

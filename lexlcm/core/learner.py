@@ -106,7 +106,7 @@ class Learner:
     """The whole learning side of lexlcm, seeded and checkpointable.
 
     Args:
-        config: the validated ``learner`` section (see :mod:`lexlcm.schema`).
+        config: the validated ``learner`` section (see :mod:`lexlcm.config.schema`).
         seed: seed of the learner's random streams.
     """
 

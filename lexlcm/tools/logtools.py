@@ -11,7 +11,7 @@ thread's time, which the Python binding does not expose).
 API, in the order a replay-as-world would use it:
 
 * :func:`iter_log` - the events of a log, filtered by a channel regex;
-* :func:`replay_into` - feed a log to a :class:`~lexlcm.node.Node` (through its
+* :func:`replay_into` - feed a log to a :class:`~lexlcm.bus.node.Node` (through its
   own subscriptions: decoding, counters, handlers) or to a
   ``handler(channel, data)`` in this process, as fast as possible or paced;
 * :func:`replay` - publish a log onto the bus (``lexlcm replay``);
@@ -31,8 +31,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from lexlcm.bus.transport import SELF_TEST_CHANNEL, open_lcm, resolve_url
 from lexlcm.errors import ConfigError, TransportError
-from lexlcm.transport import SELF_TEST_CHANNEL, open_lcm, resolve_url
 
 #: Longest single sleep while pacing, seconds, so that a stop request is noticed.
 MAX_SLEEP_S = 0.05
@@ -149,7 +149,7 @@ def replay_into(log_path: str | os.PathLike[str], target: Any, channels: str = "
 
     Args:
         log_path: the LCM log.
-        target: a :class:`~lexlcm.node.Node` on ``memq://`` (each event is
+        target: a :class:`~lexlcm.bus.node.Node` on ``memq://`` (each event is
             published on the node's own LCM instance and the node spun once, so
             it reaches the node's subscriptions exactly as live traffic would:
             decode checks, counters, handlers, latest-only queues), or a
@@ -201,7 +201,7 @@ def replay(log_path: str | os.PathLike[str], *, url: str | None = None, speed: f
 
     Args:
         log_path: the LCM log.
-        url: LCM URL to publish on (:func:`~lexlcm.transport.resolve_url`).
+        url: LCM URL to publish on (:func:`~lexlcm.bus.transport.resolve_url`).
         speed: playback speed; 0 = as fast as possible.
         channels: regex that a channel name must match in full.
         lc: an open ``lcm.LCM`` to publish on instead of opening ``url``.
@@ -252,7 +252,7 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
 
     Args:
         path: log file to create.
-        url: LCM URL to listen on (:func:`~lexlcm.transport.resolve_url`).
+        url: LCM URL to listen on (:func:`~lexlcm.bus.transport.resolve_url`).
         channels: regex that a channel name must match in full.
         duration_s: stop after this many seconds; ``None``: until stopped.
         overwrite: replace an existing file instead of refusing.
@@ -271,7 +271,7 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
     """
     import lcm
 
-    from lexlcm.node import Node
+    from lexlcm.bus.node import Node
 
     path = os.fspath(path)
     _compile_channels(channels)

@@ -6,7 +6,7 @@ works out what :mod:`lexlcm.tools.spy` needs to account for a payload without
 decoding it:
 
 * the 8-byte fingerprint that identifies the type on the wire
-  (:func:`lexlcm.transport.fingerprint_of`);
+  (:func:`lexlcm.bus.transport.fingerprint_of`);
 * the *sequence field* (``frame_seq``, ``seq``, ``query_id``, ...) and its byte
   offset in the encoded message, when every field before it has a fixed size,
   so that a gap check is one ``struct.unpack_from``;
@@ -26,7 +26,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from lexlcm.transport import FINGERPRINT_BYTES, fingerprint_of, known_message_types
+from lexlcm.bus.transport import FINGERPRINT_BYTES, fingerprint_of, known_message_types
 
 #: Encoded size in bytes of each LCM primitive type.
 PRIMITIVE_SIZES: dict[str, int] = {

@@ -15,11 +15,11 @@ Keeping up. The handler that LCM calls does only cheap accounting from the raw
 bytes: the 8-byte fingerprint (dict lookup among the project's types), the size,
 and, when the type has one at a fixed offset, the sequence number
 (:mod:`lexlcm.tools.msgtypes`). Checking that a payload decodes
-(:func:`lexlcm.transport.decode_exact`) is deferred: payloads of known types
+(:func:`lexlcm.bus.transport.decode_exact`) is deferred: payloads of known types
 wait in a bounded backlog that is worked off between spins, when LCM's queue is
 empty. If the backlog overflows, the excess is counted as ``unchecked`` instead of
 slowing the handler down, so ``count`` never loses messages to decoding. The
-subscription's LCM queue is deep (:data:`lexlcm.node.DEEP_QUEUE_CAPACITY`).
+subscription's LCM queue is deep (:data:`lexlcm.bus.node.DEEP_QUEUE_CAPACITY`).
 """
 
 from __future__ import annotations
@@ -36,10 +36,21 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from typing import Any, TextIO
 
+from lexlcm.bus.transport import (
+    SELF_TEST_CHANNEL,
+    MessageDecodeError,
+    decode_exact,
+    resolve_url,
+)
 from lexlcm.errors import ConfigError
 from lexlcm.tools.logtools import iter_log
-from lexlcm.tools.msgtypes import TypeInfo, fields_of, lookup, nested_type, type_registry
-from lexlcm.transport import SELF_TEST_CHANNEL, MessageDecodeError, decode_exact, resolve_url
+from lexlcm.tools.msgtypes import (
+    TypeInfo,
+    fields_of,
+    lookup,
+    nested_type,
+    type_registry,
+)
 
 #: Length of the sliding window for rate, jitter and bandwidth, seconds.
 WINDOW_S = 5.0
@@ -630,7 +641,7 @@ def run_live(url: str | None, pattern: str, on_payload: Callable[[str, bytes, fl
     Returns:
         ``(start, end)`` of the clock.
     """
-    from lexlcm.node import Node
+    from lexlcm.bus.node import Node
 
     node = Node("spy", url=resolve_url(url), heartbeat_period_s=None, clock=clock)
     try:

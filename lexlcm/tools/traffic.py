@@ -131,8 +131,8 @@ def sample_message(msg_type: type, i: int = 0, *, seq_start: int = 0) -> Any:
 
 
 def channel_types() -> dict[str, type]:
-    """Protocol channel name -> message type (from :data:`lexlcm.node.CHANNEL_TYPES`)."""
-    from lexlcm.node import CHANNEL_TYPES
+    """Protocol channel name -> message type (from :data:`lexlcm.bus.node.CHANNEL_TYPES`)."""
+    from lexlcm.bus.node import CHANNEL_TYPES
 
     return dict(CHANNEL_TYPES)
 
@@ -202,7 +202,7 @@ def _parse_rates(text: str | None) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m lexlcm.tools.traffic``: publish sample traffic, print the summary."""
-    from lexlcm.transport import open_lcm, resolve_url
+    from lexlcm.bus.transport import open_lcm, resolve_url
 
     parser = argparse.ArgumentParser(prog="python -m lexlcm.tools.traffic",
                                      description=__doc__.split("\n\n")[0])

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lexlcm.config import load_config
+from lexlcm.config.loader import load_config
 from lexlcm.core.learner import Learner
 from lexlcm.errors import CheckpointError
 

@@ -7,14 +7,14 @@ from __future__ import annotations
 
 import lcm
 import pytest
+from hwhelpers import SCENE_CONFIG, SceneCamera
 
 from hardware_driver.config import DriverConfig
 from hardware_driver.emulator import KickerEmulator
 from hardware_driver.kicker import KickerLink
 from hardware_driver.node import Driver
-from hwhelpers import SCENE_CONFIG, SceneCamera
+from lexlcm.bus.node import Node
 from lexlcm.core.features import GreenCarpetPerception
-from lexlcm.node import Node
 
 
 @pytest.fixture
@@ -43,8 +43,8 @@ class Rig:
         self.frames: dict[int, object] = {}
         self.events: list = []
         self.results: list = []
+        from lexlcm.bus.node import CAMERA, STEP_RESULT, TRIAL_EVENT
         from lexlcm.msgs import camera_frame_t, step_result_t, trial_event_t
-        from lexlcm.node import CAMERA, STEP_RESULT, TRIAL_EVENT
 
         self.learner.subscribe(CAMERA, camera_frame_t,
                                lambda ch, m: self.frames.setdefault(m.frame_seq, m))

@@ -6,10 +6,17 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware_driver.camera import (CameraExhausted, Frame, FrameSequencer, ImageSequenceCamera,
-                                    V4L2Camera, frame_to_msg, open_camera)
+from hardware_driver.camera import (
+    CameraExhausted,
+    Frame,
+    FrameSequencer,
+    ImageSequenceCamera,
+    V4L2Camera,
+    frame_to_msg,
+    open_camera,
+)
 from hardware_driver.config import DriverConfig
-from lexlcm.conversions import image_from_msg
+from lexlcm.bus.conversions import image_from_msg
 from lexlcm.errors import HardwareError
 
 #: name -> RGB colour; written out of order so that sorting matters

@@ -197,9 +197,9 @@ def test_bad_firefly2_settings_are_refused(kwargs):
 
 
 def test_uyvy_frames_decode_through_the_learners_conversion():
-    """What the FireFly2 sends is what lexlcm.conversions.image_from_msg turns into RGB."""
+    """What the FireFly2 sends is what lexlcm.bus.conversions.image_from_msg turns into RGB."""
     from hardware_driver.camera import Frame, frame_to_msg
-    from lexlcm.conversions import image_from_msg
+    from lexlcm.bus.conversions import image_from_msg
 
     # U=128, V=128 (no colour) with Y0 = Y1 = 200: a light grey pixel pair
     pixels = np.array([[[128, 200], [128, 200]]], np.uint8)

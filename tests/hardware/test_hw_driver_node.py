@@ -1,6 +1,6 @@
 """The driver node's side of the channel contract, in one process over memq://.
 
-The learner side is a plain :class:`~lexlcm.node.Node` with Requesters on the
+The learner side is a plain :class:`~lexlcm.bus.node.Node` with Requesters on the
 same memq instance; the camera draws scenes that follow what the emulated
 firmware has executed (tests/hardware/conftest.py), so a kick moves the object.
 With SCENE_CONFIG the camera looks straight down from 1 m with f = 100 px:
@@ -18,10 +18,25 @@ import pytest
 
 from hardware_driver.camera import ImageSequenceCamera
 from hardware_driver.kicker import KickerRefused
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    HEARTBEAT,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    Node,
+    Requester,
+)
 from lexlcm.errors import TransportError
-from lexlcm.msgs import action_t, camera_frame_t, heartbeat_t, step_result_t, trial_event_t, world_control_t
-from lexlcm.node import (ACTION, CAMERA, HEARTBEAT, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL, Node,
-                         Requester)
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    heartbeat_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -321,9 +336,9 @@ def test_the_images_camera_publishes_the_recorded_frames_in_order(tmp_path, emul
     from hardware_driver.config import DriverConfig
     from hardware_driver.kicker import KickerLink
     from hardware_driver.node import Driver
+    from lexlcm.bus.node import CAMERA
     from lexlcm.core.features import GreenCarpetPerception
     from lexlcm.msgs import camera_frame_t
-    from lexlcm.node import CAMERA
 
     values = [30, 90, 150, 210]
     for i, v in enumerate(values):

@@ -1,6 +1,6 @@
 """``lexlcm driver`` as a real process (images camera + firmware emulator) against a learner over udpm://.
 
-The learner side is this test: a :class:`~lexlcm.node.Node` with the same
+The learner side is this test: a :class:`~lexlcm.bus.node.Node` with the same
 Requesters a learner uses, on the test multicast port with a channel prefix of
 its own (tests/conftest.py), so it cannot hear or disturb anything else.
 """
@@ -16,9 +16,23 @@ from pathlib import Path
 import cv2
 import pytest
 
-from lexlcm.msgs import action_t, camera_frame_t, step_result_t, trial_event_t, world_control_t
-from lexlcm.node import (ACTION, CAMERA, STEP_RESULT, TRIAL_EVENT, WORLD_CONTROL,
-                         HeartbeatMonitor, Node, Requester)
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    HeartbeatMonitor,
+    Node,
+    Requester,
+)
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 pytestmark = [pytest.mark.udpm, pytest.mark.slow, pytest.mark.timeout(180)]
 

@@ -8,7 +8,7 @@ import pytest
 
 from hardware_driver.config import DRIVER_PARAMS, DriverConfig
 from hardware_driver.tracking import ObjectWatch
-from lexlcm.config import load_config
+from lexlcm.config.loader import load_config
 from lexlcm.errors import ConfigError
 
 

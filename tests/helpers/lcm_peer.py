@@ -32,11 +32,25 @@ import time
 
 import numpy as np
 
-from lexlcm.msgs import (action_t, camera_frame_t, label_answer_t, label_query_t, label_t,
-                         step_result_t)
-from lexlcm.node import (ACTION, CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, STEP_RESULT, Node,
-                         Replier)
-from lexlcm.transport import decode_exact
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    LABEL,
+    LABEL_ANSWER,
+    LABEL_QUERY,
+    STEP_RESULT,
+    Node,
+    Replier,
+)
+from lexlcm.bus.transport import decode_exact
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    label_answer_t,
+    label_query_t,
+    label_t,
+    step_result_t,
+)
 
 WIDTH, HEIGHT = 320, 240
 

@@ -9,12 +9,20 @@ import time
 
 import lcm
 import pytest
-from toolhelpers import (VENV_BIN, Listener, Publisher, child_env, read_log, run_lexlcm,
-                         udpm_url, write_log)
+from toolhelpers import (
+    VENV_BIN,
+    Listener,
+    Publisher,
+    child_env,
+    read_log,
+    run_lexlcm,
+    udpm_url,
+    write_log,
+)
 
 from lexlcm import msgs
+from lexlcm.bus.node import Node
 from lexlcm.errors import ConfigError
-from lexlcm.node import Node
 from lexlcm.tools.logtools import iter_log, record, replay_into
 from lexlcm.tools.traffic import sample_message
 

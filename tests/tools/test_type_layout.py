@@ -5,10 +5,16 @@ from __future__ import annotations
 import pytest
 
 from lexlcm import msgs
-from lexlcm.tools.msgtypes import (bytes_summary, field_lines, fnv1a64, lookup, type_info,
-                                   type_registry)
+from lexlcm.bus.transport import known_message_types
+from lexlcm.tools.msgtypes import (
+    bytes_summary,
+    field_lines,
+    fnv1a64,
+    lookup,
+    type_info,
+    type_registry,
+)
 from lexlcm.tools.traffic import sample_message
-from lexlcm.transport import known_message_types
 
 # Worked out from the .lcm files: the first field named frame_seq/seq/query_id,
 # after utime (8 bytes) which follows the 8-byte fingerprint: offset 16 for all.

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from lexlcm import plugins
-from lexlcm.config import load_from_args, shipped_config_names
+from lexlcm.config.loader import load_from_args, shipped_config_names
 
 PLUGIN_KINDS = ("perception", "features", "behavior", "categorizer", "association", "label_policy")
 

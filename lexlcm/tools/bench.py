@@ -17,7 +17,7 @@ SCRIPTS = {"core": "bench_core.py", "world": "bench_world.py", "lcm": "bench_lcm
 
 
 def tools_dir() -> Path:
-    return Path(__file__).resolve().parent.parent / "tools"
+    return Path(__file__).resolve().parents[2] / "tools"
 
 
 def main(args) -> int:

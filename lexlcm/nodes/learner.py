@@ -1,6 +1,6 @@
 """``lexlcm learner``: the thin LCM shell around :class:`lexlcm.core.learner.Learner`.
 
-Subscribes, converts (:mod:`lexlcm.conversions`), calls the core, publishes:
+Subscribes, converts (:mod:`lexlcm.bus.conversions`), calls the core, publishes:
 
 * TRIAL_EVENT START -> ``begin_trial`` on the frame ``first_frame_seq`` names, then the
   lockstep loop: ACTION (request, re-sent with the same seq until answered) ->
@@ -43,15 +43,33 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from lexlcm import conversions as conv
-from lexlcm import faults
-from lexlcm.config import Config, load_from_args
+from lexlcm.bus import conversions as conv
+from lexlcm.bus import faults
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    LABEL,
+    LABEL_ANSWER,
+    LABEL_QUERY,
+    LEARNER_STATUS,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    HeartbeatMonitor,
+    Node,
+    NodeStopped,
+    Replier,
+)
+from lexlcm.config.loader import Config, load_from_args
 from lexlcm.core.learner import CURRENT, Learner
 from lexlcm.errors import CheckpointError, MessageError, TransportError
-from lexlcm.msgs import (action_t, camera_frame_t, label_query_t, label_t, step_result_t,
-                         trial_event_t)
-from lexlcm.node import (ACTION, CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, LEARNER_STATUS,
-                         STEP_RESULT, TRIAL_EVENT, HeartbeatMonitor, Node, NodeStopped, Replier)
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    label_query_t,
+    label_t,
+    step_result_t,
+    trial_event_t,
+)
 
 log = logging.getLogger("lexlcm.learner")
 
@@ -216,7 +234,7 @@ class LearnerNode:
             self.node.spin_once(0.01)
 
     def world_peer(self):
-        """The world's (or driver's) :class:`~lexlcm.node.PeerInfo`, None if never heard."""
+        """The world's (or driver's) :class:`~lexlcm.bus.node.PeerInfo`, None if never heard."""
         peers = self.monitor.peers()
         heard = [peers[name] for name in WORLD_NODE_NAMES if name in peers]
         return max(heard, key=lambda p: p.last_heard) if heard else None

@@ -243,7 +243,9 @@ def load_config_text(text: str, source: str = "<string>") -> Config:
 
 def validate(config: Config) -> dict[str, Any]:
     """Check every section of ``config``; return the data with defaults filled in."""
-    from lexlcm.schema import validate_config  # the schema imports plugin modules
+    from lexlcm.config.schema import (
+        validate_config,  # the schema imports plugin modules
+    )
 
     return validate_config(config)
 

@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from lexlcm.config import Config, apply_override, load_from_args
+from lexlcm.bus.transport import resolve_url
+from lexlcm.config.loader import Config, apply_override, load_from_args
 from lexlcm.errors import ConfigError, LexlcmError
-from lexlcm.transport import resolve_url
 
 CHILD_NAMES = ("world", "learner", "caregiver")
 
@@ -132,7 +132,7 @@ def ensure_test_images(config: Config, out: Path) -> Path:
         return path
     path = out / "test_images.npz"
     if not path.exists():
-        from lexlcm.testimages_cli import generate_for_config
+        from lexlcm.experiment.testimages import generate_for_config
 
         generate_for_config(config.data, path)
     return path
@@ -247,7 +247,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     summary["wall_seconds"] = round(time.monotonic() - t0, 3)
     summary["restarts"] = {c.name: c.restarts for c in children}
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
-    from lexlcm.plots import plot_results
+    from lexlcm.experiment.plots import plot_results
 
     plot_results(out)
     return summary
@@ -263,8 +263,8 @@ class _ProgressMonitor:
         self.last_state = ""
         if not self.enabled:
             return
+        from lexlcm.bus.node import Node
         from lexlcm.msgs import heartbeat_t
-        from lexlcm.node import Node
 
         self.node = Node("run-monitor", url=config.data["lcm"]["url"],
                          prefix=config.data["lcm"]["prefix"], heartbeat_period_s=None)
@@ -315,7 +315,7 @@ def sweep(config: Config, seeds: list[int], out: Path, **kwargs) -> dict[str, An
         print(f"seed {seed}: " + _one_line(summaries[-1]), flush=True)
     result = {"seeds": seeds, "summaries": summaries, "success": _spread(summaries)}
     (out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
-    from lexlcm.plots import plot_results
+    from lexlcm.experiment.plots import plot_results
 
     plot_results(out)
     return result
@@ -359,7 +359,7 @@ def main(args) -> int:
         out = Path(args.resume)
         if not (out / "config.yaml").exists():
             raise ConfigError("no config.yaml: not a results directory", source=str(out))
-        from lexlcm.config import load_config
+        from lexlcm.config.loader import load_config
 
         config = load_config(out / "config.yaml", args.overrides)
         summary = run_once(config, out, resume=True, **kwargs)

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from lexlcm.errors import MessageError
-from lexlcm.msgs import (camera_frame_t, label_answer_t, label_query_t, learner_status_t)
+from lexlcm.msgs import camera_frame_t, label_answer_t, label_query_t, learner_status_t
 
 ENCODINGS = {"rgb8": 3, "uyvy": 2}
 PATHS = {"none": label_answer_t.PATH_NONE, "behavior": label_answer_t.PATH_BEHAVIOR,

@@ -1,4 +1,4 @@
-"""The LCM transport layer under :mod:`lexlcm.node`: URLs, opening, strict decoding, the publish seam.
+"""The LCM transport layer under :mod:`lexlcm.bus.node`: URLs, opening, strict decoding, the publish seam.
 
 Everything here is small and stateless so that it can be tested on its own:
 

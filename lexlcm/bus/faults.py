@@ -3,7 +3,7 @@
 Injection (for tests, tools and ``lcm.drop_fraction``):
 
 * :class:`SeededDropper` is a publish wrapper (the seam of
-  :class:`lexlcm.node.Node`) that loses a seeded fraction of payloads. With
+  :class:`lexlcm.bus.node.Node`) that loses a seeded fraction of payloads. With
   ``lcm.drop_fraction`` / ``lcm.drop_seed`` in the config every node of a run
   wraps its publish with one (:func:`publish_wrapper_from_config`), so requests
   and replies are lost in both directions.
@@ -16,7 +16,7 @@ Injection (for tests, tools and ``lcm.drop_fraction``):
 
 Recovery (used by the learner and caregiver nodes):
 
-* :class:`PatientRequester` asks like :class:`lexlcm.node.Requester` but, when
+* :class:`PatientRequester` asks like :class:`lexlcm.bus.node.Requester` but, when
   an answer does not come, keeps re-sending the *same* request (same seq, same
   bytes) until a policy gives up, so a peer that is slow, paused or being
   restarted is waited out, and a replier that already acted answers from its
@@ -38,9 +38,14 @@ from typing import Any
 
 import numpy as np
 
+from lexlcm.bus.node import NodeStopped, Requester
+from lexlcm.bus.transport import (
+    MessageDecodeError,
+    PublishFn,
+    decode_exact,
+    known_message_types,
+)
 from lexlcm.errors import TransportError
-from lexlcm.node import NodeStopped, Requester
-from lexlcm.transport import MessageDecodeError, PublishFn, decode_exact, known_message_types
 
 # ---------------------------------------------------------------------------- dropping
 
@@ -152,7 +157,7 @@ def garbage_payloads(msg_type: type, n: int, rng: np.random.Generator, *,
 
     Yields:
         ``(kind, counter, data)``: the kind (:data:`GARBAGE_KINDS`), the
-        ``DecodeFailure`` counter (:mod:`lexlcm.transport`) a receiving node must
+        ``DecodeFailure`` counter (:mod:`lexlcm.bus.transport`) a receiving node must
         raise for it (``decode_errors``, ``truncated``, ``wrong_type``), and the bytes.
         One payload in ``big_every`` is an oversize blob of ``big_size`` bytes.
     """
@@ -249,7 +254,7 @@ def flood(publish_raw: Callable[[str, bytes], None], channel_types: Mapping[str,
 
 
 class PatientRequester(Requester):
-    """A :class:`~lexlcm.node.Requester` that waits out a silent peer.
+    """A :class:`~lexlcm.bus.node.Requester` that waits out a silent peer.
 
     :meth:`request_patiently` sends a request, and after every ``timeout_s``
     without its reply sends the *same* request again (same seq, same bytes),

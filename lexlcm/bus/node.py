@@ -51,12 +51,27 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+from lexlcm.bus.transport import (
+    SELF_TEST_CHANNEL,
+    MessageDecodeError,
+    PublishWrapper,
+    decode_exact,
+    open_lcm,
+    resolve_url,
+)
 from lexlcm.errors import TransportError
-from lexlcm.msgs import (action_t, camera_frame_t, heartbeat_t, label_answer_t, label_query_t,
-                         label_t, learner_status_t, step_result_t, trial_event_t,
-                         world_control_t)
-from lexlcm.transport import (SELF_TEST_CHANNEL, MessageDecodeError, PublishWrapper,
-                              decode_exact, open_lcm, resolve_url)
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    heartbeat_t,
+    label_answer_t,
+    label_query_t,
+    label_t,
+    learner_status_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +219,7 @@ class Node:
 
     Args:
         name: the node's name in heartbeats and logs (e.g. ``"learner"``).
-        url: LCM provider URL; ``None`` resolves through :func:`~lexlcm.transport.resolve_url`.
+        url: LCM provider URL; ``None`` resolves through :func:`~lexlcm.bus.transport.resolve_url`.
         prefix: prepended to every channel name (e.g. ``"robot1/"`` gives ``robot1/CAMERA``).
         clock: monotonic seconds, for heartbeat periods, timeouts and log rate limits;
             injected by tests.

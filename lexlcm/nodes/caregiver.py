@@ -43,16 +43,38 @@ from typing import Any, Callable
 
 import numpy as np
 
-from lexlcm import conversions as conv
-from lexlcm import faults
-from lexlcm.config import Config, load_from_args
+from lexlcm.bus import conversions as conv
+from lexlcm.bus import faults
+from lexlcm.bus.node import (
+    CAMERA,
+    LABEL,
+    LABEL_ANSWER,
+    LABEL_QUERY,
+    LEARNER_STATUS,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    HeartbeatMonitor,
+    Node,
+)
+from lexlcm.config.loader import Config, load_from_args
 from lexlcm.errors import ConfigError, LexlcmError, TransportError
-from lexlcm.experiment import (phase1_schedule, phase2_schedule, phase3_schedule, read_events,
-                               summarize)
-from lexlcm.msgs import (camera_frame_t, label_answer_t, label_t, learner_status_t,
-                         step_result_t, trial_event_t, world_control_t)
-from lexlcm.node import (CAMERA, LABEL, LABEL_ANSWER, LABEL_QUERY, LEARNER_STATUS, STEP_RESULT,
-                         TRIAL_EVENT, WORLD_CONTROL, HeartbeatMonitor, Node)
+from lexlcm.experiment.protocol import (
+    phase1_schedule,
+    phase2_schedule,
+    phase3_schedule,
+    read_events,
+    summarize,
+)
+from lexlcm.msgs import (
+    camera_frame_t,
+    label_answer_t,
+    label_t,
+    learner_status_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 log = logging.getLogger("lexlcm.caregiver")
 
@@ -521,7 +543,7 @@ class Caregiver:
         if not path:
             path = self.out / "test_images.npz"
             if not path.exists():
-                from lexlcm.testimages_cli import generate_for_config
+                from lexlcm.experiment.testimages import generate_for_config
 
                 generate_for_config(self.config.data, path)
         return load_test_images(path)

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from lexlcm.errors import LexlcmError  # noqa: E402
-from lexlcm.experiment import read_events  # noqa: E402
+from lexlcm.experiment.protocol import read_events  # noqa: E402
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1)), (0, (3, 1, 1, 1)), (0, (1, 3))]
 

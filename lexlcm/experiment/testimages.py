@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from lexlcm.config import load_from_args
+from lexlcm.config.loader import load_from_args
 
 
 def generate_for_config(data: dict[str, Any], path: str | Path,

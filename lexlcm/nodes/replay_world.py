@@ -25,12 +25,27 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lexlcm.bus.node import (
+    ACTION,
+    CAMERA,
+    LEARNER_STATUS,
+    STEP_RESULT,
+    TRIAL_EVENT,
+    WORLD_CONTROL,
+    Node,
+    Replier,
+    Requester,
+)
+from lexlcm.bus.transport import decode_exact
 from lexlcm.errors import LexlcmError
-from lexlcm.msgs import (action_t, camera_frame_t, learner_status_t, step_result_t, trial_event_t,
-                         world_control_t)
-from lexlcm.node import (ACTION, CAMERA, LEARNER_STATUS, STEP_RESULT, TRIAL_EVENT,
-                         WORLD_CONTROL, Node, Replier, Requester)
-from lexlcm.transport import decode_exact
+from lexlcm.msgs import (
+    action_t,
+    camera_frame_t,
+    learner_status_t,
+    step_result_t,
+    trial_event_t,
+    world_control_t,
+)
 
 
 @dataclass
