@@ -107,6 +107,15 @@ def _add_plot(p: argparse.ArgumentParser) -> None:
     p.add_argument("results", metavar="DIR", help="results directory written by 'lexlcm run'")
 
 
+def _add_report(p: argparse.ArgumentParser) -> None:
+    p.add_argument("dirs", nargs="+", metavar="DIR",
+                   help="run directories written by 'lexlcm run' or 'lexlcm sweep', or "
+                        "directories holding them (searched recursively)")
+    p.add_argument("--out", default=None, metavar="PREFIX",
+                   help="write PREFIX.md, PREFIX.json and the plot PREFIX_fig13.png "
+                        "(default: DIR/report for the first DIR)")
+
+
 def _add_bench(p: argparse.ArgumentParser) -> None:
     p.add_argument("what", choices=["core", "world", "lcm", "spy", "run"],
                    help="core: features and categoriser speed; world: physics and rendering; "
@@ -147,6 +156,8 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
     "replay": ("lexlcm.tools.logtools:replay_main", "play an LCM log back onto the bus",
                _add_replay),
     "plot": ("lexlcm.experiment.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
+    "report": ("lexlcm.experiment.report:main", "the criteria and success of many runs, per "
+               "config and object set, as Markdown, JSON and a plot", _add_report),
     "bench": ("lexlcm.tools.bench:main", "run a benchmark from tools/ and print its figures", _add_bench),
     "config": ("lexlcm.config.cli:main", "show, check or list configs and plugins", _add_config),
     "testimages": ("lexlcm.experiment.testimages:main", "render the labelled test images of "
