@@ -88,11 +88,19 @@ def build_floor(config: WorldConfig, *, client: int) -> int:
     The whole floor is the carpet's green, so that whatever the camera sees
     around the object is background; the 3 m carpet is a rule of the world
     (an object beyond it is lost), not something drawn.
+
+    The visual is one upward-facing quad (two triangles): the CPU renderer
+    rasterises every triangle over its bounding box on the screen, and the
+    floor fills the whole frame, so a box's bottom and side faces would be
+    drawn, and hidden, at every frame for nothing.
     """
     half = config.floor_size_m / 2
     collision = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-    visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[half, half, 0.0005],
-                                 visualFramePosition=[0, 0, -0.0005],
+    visual = p.createVisualShape(p.GEOM_MESH,
+                                 vertices=[[-half, -half, 0], [half, -half, 0],
+                                           [half, half, 0], [-half, half, 0]],
+                                 indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
+                                 uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
                                  rgbaColor=[*config.carpet_color, 1.0],
                                  specularColor=_NO_SPECULAR, physicsClientId=client)
     floor = p.createMultiBody(0, collision, visual, [0, 0, 0], physicsClientId=client)

@@ -63,8 +63,44 @@ def test_unknown_encoding():
 def test_query_round_trip():
     rgb = np.random.default_rng(1).integers(0, 256, (24, 32, 3), dtype=np.uint8)
     back = label_query_t.decode(conv.query_to_msg(rgb, 17).encode())
-    qid, img = conv.query_from_msg(back)
-    assert qid == 17 and np.array_equal(img, rgb)
+    qid, digest, img = conv.query_from_msg(back)
+    assert qid == 17 and digest == "" and np.array_equal(img, rgb)
+
+
+def test_image_digest_is_blake2b_128():
+    # BLAKE2b with a 16-byte digest of the empty string (the published test value)
+    assert conv.image_digest(b"") == "cae66941d9efbd404e4d88758ea67670"
+
+
+def test_query_with_digest_and_by_reference():
+    rgb = np.random.default_rng(2).integers(0, 256, (4, 6, 3), dtype=np.uint8)
+    digest = conv.image_digest(rgb.tobytes())
+    with_pixels = label_query_t.decode(conv.query_to_msg(rgb, 3, digest=digest).encode())
+    assert conv.query_from_msg(with_pixels)[1] == digest
+    by_reference = conv.query_to_msg(None, 4, digest=digest)
+    assert len(by_reference.encode()) < 200  # no pixels cross the bus
+    qid, back_digest, img = conv.query_from_msg(label_query_t.decode(by_reference.encode()))
+    assert (qid, back_digest, img) == (4, digest, None)
+
+
+@pytest.mark.parametrize("case", ["wrong digest", "not hex", "no pixels, no digest"])
+def test_bad_queries_are_message_errors(case):
+    """A query whose digest does not name its pixels is malformed, never perceived."""
+    rgb = np.zeros((2, 2, 3), np.uint8)
+    if case == "wrong digest":
+        msg = conv.query_to_msg(rgb, 1, digest="0" * 32)
+    elif case == "not hex":
+        msg = conv.query_to_msg(rgb, 1, digest="X" * 32)
+    else:
+        msg = conv.query_to_msg(None, 1, digest="0" * 32)
+        msg.image_digest = ""
+    with pytest.raises(MessageError, match="LABEL_QUERY: query 1"):
+        conv.query_from_msg(msg)
+
+
+def test_unknown_image_answer_round_trip():
+    back = conv.answer_from_msg(label_answer_t.decode(conv.unknown_image_to_msg(9).encode()))
+    assert back["query_id"] == 9 and back["image_unknown"] and back["word"] is None
 
 
 @pytest.mark.parametrize("path", ["behavior", "label", "none"])

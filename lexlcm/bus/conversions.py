@@ -8,6 +8,8 @@ each field (PROTOCOL.md) is implemented once. Each pair has a round-trip test
 
 from __future__ import annotations
 
+import hashlib
+import re
 import time
 from typing import Any
 
@@ -20,6 +22,7 @@ ENCODINGS = {"rgb8": 3, "uyvy": 2}
 PATHS = {"none": label_answer_t.PATH_NONE, "behavior": label_answer_t.PATH_BEHAVIOR,
          "label": label_answer_t.PATH_LABEL}
 PATH_NAMES = {v: k for k, v in PATHS.items()}
+_DIGEST = re.compile(r"[0-9a-f]{32}")
 
 
 def now_utime() -> int:
@@ -71,16 +74,51 @@ def image_from_msg(msg: camera_frame_t, *, channel: str = "CAMERA") -> np.ndarra
                         cv2.COLOR_YUV2RGB_UYVY)
 
 
-def query_to_msg(rgb: np.ndarray, query_id: int) -> label_query_t:
+def image_digest(data: bytes) -> str:
+    """The digest a LABEL_QUERY names an image by: BLAKE2b-128 of its pixel bytes, in hex."""
+    return hashlib.blake2b(data, digest_size=16).hexdigest()
+
+
+def query_to_msg(rgb: np.ndarray | None, query_id: int, *, digest: str = "") -> label_query_t:
+    """A LABEL_QUERY: the image's pixels (with their ``digest``, if given), or, with
+    ``rgb=None``, only the digest of an image the learner was sent before."""
     msg = label_query_t()
     msg.utime = now_utime()
     msg.query_id = int(query_id)
-    msg.frame = image_to_msg(rgb, frame_seq=-1)
+    if rgb is None:
+        if not digest:
+            raise ValueError("a query without pixels needs the image's digest")
+        msg.frame = camera_frame_t()
+        msg.frame.frame_seq = msg.frame.trial_id = -1
+        msg.frame.encoding = "rgb8"
+    else:
+        msg.frame = image_to_msg(rgb, frame_seq=-1)
+    msg.image_digest = digest
     return msg
 
 
-def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY") -> tuple[int, np.ndarray]:
-    return int(msg.query_id), image_from_msg(msg.frame, channel=channel)
+def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY"
+                   ) -> tuple[int, str, np.ndarray | None]:
+    """``(query_id, digest, rgb)``; ``rgb`` is None when the query names an image by digest.
+
+    Raises:
+        MessageError: bad sizes, a malformed digest, an empty frame without a
+            digest, or pixels whose digest is not the one given.
+    """
+    digest = msg.image_digest
+    if digest and not _DIGEST.fullmatch(digest):
+        raise MessageError(f"{channel}: query {msg.query_id}: image_digest {digest[:40]!r} "
+                           "is not 32 lowercase hex characters")
+    frame = msg.frame
+    if frame.width == frame.height == frame.size == 0 and not frame.data:
+        if not digest:
+            raise MessageError(f"{channel}: query {msg.query_id} has neither pixels nor a digest")
+        return int(msg.query_id), digest, None
+    rgb = image_from_msg(frame, channel=channel)
+    if digest and image_digest(frame.data) != digest:
+        raise MessageError(f"{channel}: query {msg.query_id}: image_digest does not match "
+                           "the frame's pixels")
+    return int(msg.query_id), digest, rgb
 
 
 def answer_to_msg(answer: Any, query_id: int) -> label_answer_t:
@@ -103,6 +141,18 @@ def answer_to_msg(answer: Any, query_id: int) -> label_answer_t:
     return msg
 
 
+def unknown_image_to_msg(query_id: int) -> label_answer_t:
+    """The answer to a query that named an image by a digest the learner does not hold."""
+    msg = label_answer_t()
+    msg.utime = now_utime()
+    msg.query_id = int(query_id)
+    msg.word = ""
+    msg.path = label_answer_t.PATH_NONE
+    msg.behavior = msg.label = -1
+    msg.image_unknown = True
+    return msg
+
+
 def answer_from_msg(msg: label_answer_t) -> dict[str, Any]:
     return {"query_id": int(msg.query_id), "word": msg.word or None,
             "path": PATH_NAMES.get(msg.path, "none"), "found": bool(msg.object_found),
@@ -112,7 +162,8 @@ def answer_from_msg(msg: label_answer_t) -> dict[str, Any]:
             "label_output": float(msg.label_output),
             "hebbian_weight": float(msg.hebbian_weight),
             "behavior_outputs": list(msg.behavior_outputs),
-            "label_outputs": list(msg.label_outputs)}
+            "label_outputs": list(msg.label_outputs),
+            "image_unknown": bool(msg.image_unknown)}
 
 
 def status_to_msg(status: dict[str, Any], *, seq: int, last_label_seq: int,

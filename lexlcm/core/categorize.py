@@ -191,7 +191,11 @@ class Categorizer(Plugin):
             lowest index), or ``None`` when there is no category, no unit, or no
             category answers at all (every output is 0).
         """
-        y = self.outputs(x)
+        return self.best_of(self.outputs(x))
+
+    @staticmethod
+    def best_of(y: np.ndarray) -> tuple[int, float] | None:
+        """:meth:`classify` on outputs already computed by :meth:`outputs`."""
         k = _best_category(y)
         return None if k is None else (k, float(y[k]))
 

@@ -48,6 +48,7 @@ import numpy as np
 
 from lexlcm import plugins
 from lexlcm.core.distance import chi_square_to_many
+from lexlcm.core.features import Percept
 from lexlcm.errors import CheckpointError, ConfigError
 
 N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
@@ -337,12 +338,18 @@ class Learner:
 
     def answer(self, rgb: np.ndarray) -> Answer:
         """Name the object in view by the label association policy (section 2.6)."""
-        percept = self.perception.perceive(rgb)
+        return self.answer_percept(self.perception.perceive(rgb))
+
+    def answer_percept(self, percept: Percept) -> Answer:
+        """:meth:`answer` for a frame already perceived (perception is deterministic, so a
+        node may keep the percepts of images it is asked about again, such as test images)."""
         if not percept.found:
             return Answer(None, "none", None, 0.0, None, 0.0, 0.0, found=False)
         x = percept.features
-        b = self.behavior_net.classify(x)
-        lab = self.label_net.classify(x)
+        behavior_outputs = self.behavior_net.outputs(x)
+        label_outputs = self.label_net.outputs(x)
+        b = self.behavior_net.best_of(behavior_outputs)
+        lab = self.label_net.best_of(label_outputs)
         self.hebbian.resize(self.behavior.n_modules, len(self.words))
         decision = self.policy.decide(b, lab, self.hebbian)
         word = None if decision.label is None else self.words[int(decision.label)]
@@ -351,8 +358,8 @@ class Learner:
                       label=None if decision.label is None else int(decision.label),
                       label_output=float(decision.label_output),
                       hebbian_weight=float(decision.hebbian_weight),
-                      behavior_outputs=[float(v) for v in self.behavior_net.outputs(x)],
-                      label_outputs=[float(v) for v in self.label_net.outputs(x)])
+                      behavior_outputs=[float(v) for v in behavior_outputs],
+                      label_outputs=[float(v) for v in label_outputs])
 
     # ----------------------------------------------------------------- status
     def status(self) -> dict[str, Any]:

@@ -15,11 +15,11 @@ class label_answer_t(object):
     produced the word and the network outputs it was based on.
     """
 
-    __slots__ = ["utime", "query_id", "word", "path", "object_found", "behavior", "behavior_output", "label", "label_output", "hebbian_weight", "n_behavior_outputs", "behavior_outputs", "n_label_outputs", "label_outputs"]
+    __slots__ = ["utime", "query_id", "word", "path", "object_found", "behavior", "behavior_output", "label", "label_output", "hebbian_weight", "n_behavior_outputs", "behavior_outputs", "n_label_outputs", "label_outputs", "image_unknown"]
 
-    __typenames__ = ["int64_t", "int64_t", "string", "int8_t", "boolean", "int32_t", "double", "int32_t", "double", "double", "int32_t", "double", "int32_t", "double"]
+    __typenames__ = ["int64_t", "int64_t", "string", "int8_t", "boolean", "int32_t", "double", "int32_t", "double", "double", "int32_t", "double", "int32_t", "double", "boolean"]
 
-    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, ["n_behavior_outputs"], None, ["n_label_outputs"]]
+    __dimensions__ = [None, None, None, None, None, None, None, None, None, None, None, ["n_behavior_outputs"], None, ["n_label_outputs"], None]
 
     PATH_NONE = 0
     """ No word: no object found, or no category selected. """
@@ -113,6 +113,13 @@ class label_answer_t(object):
         LCM Type: double[n_label_outputs]
         """
 
+        self.image_unknown = False
+        """
+        The query named an image by digest that the learner does not hold (never sent to it,
+        or forgotten since, e.g. by a restart): nothing was answered; send the pixels again.
+        LCM Type: boolean
+        """
+
 
     def encode(self):
         buf = BytesIO()
@@ -130,6 +137,7 @@ class label_answer_t(object):
         buf.write(struct.pack('>%dd' % self.n_behavior_outputs, *self.behavior_outputs[:self.n_behavior_outputs]))
         buf.write(struct.pack(">i", self.n_label_outputs))
         buf.write(struct.pack('>%dd' % self.n_label_outputs, *self.label_outputs[:self.n_label_outputs]))
+        buf.write(struct.pack(">b", self.image_unknown))
 
     @staticmethod
     def decode(data: bytes):
@@ -153,12 +161,13 @@ class label_answer_t(object):
         self.behavior_outputs = struct.unpack('>%dd' % self.n_behavior_outputs, buf.read(self.n_behavior_outputs * 8))
         self.n_label_outputs = struct.unpack(">i", buf.read(4))[0]
         self.label_outputs = struct.unpack('>%dd' % self.n_label_outputs, buf.read(self.n_label_outputs * 8))
+        self.image_unknown = bool(struct.unpack('b', buf.read(1))[0])
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if label_answer_t in parents: return 0
-        tmphash = (0x6c4893865c8a88a4) & 0xffffffffffffffff
+        tmphash = (0x46b37cc4f2d6c847) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

@@ -15,14 +15,16 @@ class label_query_t(object):
     
     Sent by the caregiver (evaluation of paper Sec. 3.5); the learner answers
     with one LABEL_ANSWER echoing query_id. The true word is deliberately not
-    part of the message: the caregiver keeps the answer.
+    part of the message: the caregiver keeps the answer. The test images are the
+    same at every evaluation, so after the learner has seen an image once it can
+    be named by its digest alone (an empty frame).
     """
 
-    __slots__ = ["utime", "query_id", "frame"]
+    __slots__ = ["utime", "query_id", "frame", "image_digest"]
 
-    __typenames__ = ["int64_t", "int64_t", "lexlcm.msgs.camera_frame_t"]
+    __typenames__ = ["int64_t", "int64_t", "lexlcm.msgs.camera_frame_t", "string"]
 
-    __dimensions__ = [None, None, None]
+    __dimensions__ = [None, None, None, None]
 
     def __init__(self):
         self.utime = 0
@@ -39,8 +41,17 @@ class label_query_t(object):
 
         self.frame = lexlcm.msgs.camera_frame_t()
         """
-        The test image (its frame_seq and trial_id are those of the source it was taken from, or -1).
+        The test image (its frame_seq and trial_id are those of the source it was taken from, or -1);
+        empty (width, height and size 0) when the query names an earlier image by image_digest.
         LCM Type: lexlcm.msgs.camera_frame_t
+        """
+
+        self.image_digest = ""
+        """
+        BLAKE2b-128 of frame.data as 32 lowercase hex characters, or "" for none. With pixels,
+        the learner checks it and remembers what it perceived under it; with an empty frame it
+        names an image the learner was sent before.
+        LCM Type: string
         """
 
 
@@ -54,6 +65,10 @@ class label_query_t(object):
         buf.write(struct.pack(">qq", self.utime, self.query_id))
         assert self.frame._get_packed_fingerprint() == lexlcm.msgs.camera_frame_t._get_packed_fingerprint()
         self.frame._encode_one(buf)
+        __image_digest_encoded = self.image_digest.encode('utf-8')
+        buf.write(struct.pack('>I', len(__image_digest_encoded)+1))
+        buf.write(__image_digest_encoded)
+        buf.write(b"\0")
 
     @staticmethod
     def decode(data: bytes):
@@ -70,13 +85,15 @@ class label_query_t(object):
         self = label_query_t()
         self.utime, self.query_id = struct.unpack(">qq", buf.read(16))
         self.frame = lexlcm.msgs.camera_frame_t._decode_one(buf)
+        __image_digest_len = struct.unpack('>I', buf.read(4))[0]
+        self.image_digest = buf.read(__image_digest_len)[:-1].decode('utf-8', 'replace')
         return self
 
     @staticmethod
     def _get_hash_recursive(parents):
         if label_query_t in parents: return 0
         newparents = parents + [label_query_t]
-        tmphash = (0x9f642d8e3ab43ad5+ lexlcm.msgs.camera_frame_t._get_hash_recursive(newparents)) & 0xffffffffffffffff
+        tmphash = (0x9fbb6d6de3167422+ lexlcm.msgs.camera_frame_t._get_hash_recursive(newparents)) & 0xffffffffffffffff
         tmphash  = (((tmphash<<1)&0xffffffffffffffff) + (tmphash>>63)) & 0xffffffffffffffff
         return tmphash
     _packed_fingerprint = None

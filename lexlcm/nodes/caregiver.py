@@ -124,6 +124,8 @@ class Caregiver:
                                                retries=lcm_cfg["request_retries"],
                                                seq_field="query_id",
                                                reply_seq_field="query_id")
+        #: digests of the test images the learner has answered about (named by digest after)
+        self.images_seen_by_learner: set[str] = set()
         self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
         self.status: dict[str, Any] | None = None
         self.status_received_at = float("-inf")
@@ -439,9 +441,7 @@ class Caregiver:
         names = images["names"]
         for i in range(len(names)):
             name = str(names[i])
-            reply = conv.answer_from_msg(self.queries.request_patiently(
-                conv.query_to_msg(images["images"][i], 0),
-                on_silence=self._silence(("learner",), "learner")))
+            reply = self.ask_name(images["images"][i], images["digests"][i])
             total[name] += 1
             paths[reply["path"]] += 1
             if reply["word"] == str(images["labels"][i]):
@@ -453,6 +453,24 @@ class Caregiver:
                  "per_object": per_object, "paths": dict(paths)}
         self.record(event)
         return event
+
+    def ask_name(self, rgb: np.ndarray, digest: str) -> dict[str, Any]:
+        """The learner's answer for one test image (a LABEL_QUERY round trip).
+
+        An image the learner has answered about before is named by its digest
+        alone; if the learner no longer holds it (it restarted), the pixels go again.
+        """
+        on_silence = self._silence(("learner",), "learner")
+        if digest in self.images_seen_by_learner:
+            reply = conv.answer_from_msg(self.queries.request_patiently(
+                conv.query_to_msg(None, 0, digest=digest), on_silence=on_silence))
+            if not reply["image_unknown"]:
+                return reply
+            self.images_seen_by_learner.discard(digest)
+        reply = conv.answer_from_msg(self.queries.request_patiently(
+            conv.query_to_msg(rgb, 0, digest=digest), on_silence=on_silence))
+        self.images_seen_by_learner.add(digest)
+        return reply
 
     def run(self) -> dict[str, Any]:
         """The whole experiment; returns the summary (also written to summary.json)."""
@@ -536,7 +554,8 @@ class Caregiver:
             os.replace(tmp, self.events_path)
         return keep
 
-    def test_images(self) -> dict[str, np.ndarray]:
+    def test_images(self) -> dict[str, Any]:
+        """The test images (``images``, ``names``, ``labels``) and each one's ``digests``."""
         from bullet_world.testimages import load_test_images  # numpy only
 
         path = self.exp["test_images_file"]
@@ -546,7 +565,10 @@ class Caregiver:
                 from lexlcm.experiment.testimages import generate_for_config
 
                 generate_for_config(self.config.data, path)
-        return load_test_images(path)
+        images = load_test_images(path)
+        images["digests"] = [conv.image_digest(np.ascontiguousarray(img).tobytes())
+                             for img in images["images"]]
+        return images
 
     # ---------------------------------------------------------------- interactive
     def run_interactive(self) -> None:

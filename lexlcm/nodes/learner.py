@@ -60,6 +60,7 @@ from lexlcm.bus.node import (
     Replier,
 )
 from lexlcm.config.loader import Config, load_from_args
+from lexlcm.core.features import Percept
 from lexlcm.core.learner import CURRENT, Learner
 from lexlcm.errors import CheckpointError, MessageError, TransportError
 from lexlcm.msgs import (
@@ -82,6 +83,9 @@ WORLD_NODE_NAMES = ("world", "hardware_driver")
 REPLAYS_FRAMES = ("world",)
 #: How many abandoned trial starts are remembered (so that a repeated START is not run).
 ABANDONED_MEMORY = 64
+#: How many queried images' percepts are kept by digest (the evaluation's 400 test images
+#: are asked about at every evaluation: they are perceived once). Least recently used go.
+PERCEPT_MEMORY = 2048
 STATUS_NAMES = {step_result_t.STATUS_NO_TRIAL: "no trial running",
                 step_result_t.STATUS_WRONG_TRIAL: "another trial is running",
                 step_result_t.STATUS_BAD_ACTION: "bad action"}
@@ -154,6 +158,7 @@ class LearnerNode:
         self.abandoned: collections.OrderedDict[int, int] = collections.OrderedDict()
         self.status_seq = 0
         self.counters: collections.Counter[str] = collections.Counter()
+        self.percepts: collections.OrderedDict[str, Percept] = collections.OrderedDict()
         n = self.node
         n.subscribe(CAMERA, camera_frame_t, self._on_frame, queue="deep")
         n.subscribe(TRIAL_EVENT, trial_event_t, self._on_trial_event, queue="deep")
@@ -202,13 +207,26 @@ class LearnerNode:
 
     def _on_query(self, msg: label_query_t):
         try:
-            query_id, rgb = conv.query_from_msg(msg, channel=self.node.full_channel(LABEL_QUERY))
+            query_id, digest, rgb = conv.query_from_msg(
+                msg, channel=self.node.full_channel(LABEL_QUERY))
         except MessageError as e:
             self.counters["bad_queries"] += 1
             log.warning("%s", e)
             return None
         self.counters["queries"] += 1
-        return conv.answer_to_msg(self.learner.answer(rgb), query_id)
+        if rgb is None:
+            percept = self.percepts.get(digest)
+            if percept is None:
+                self.counters["unknown_images"] += 1
+                return conv.unknown_image_to_msg(query_id)
+            self.percepts.move_to_end(digest)
+        else:
+            percept = self.learner.perception.perceive(rgb)
+            if digest:
+                self.percepts[digest] = percept
+                while len(self.percepts) > PERCEPT_MEMORY:
+                    self.percepts.popitem(last=False)
+        return conv.answer_to_msg(self.learner.answer_percept(percept), query_id)
 
     # ---------------------------------------------------------------- helpers
     def image(self, frame_seq: int):
