@@ -49,6 +49,38 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_sweep(p: argparse.ArgumentParser) -> None:
+    p.add_argument("configs", nargs="*", default=[], metavar="CONFIG",
+                   help="YAML config files or shipped config names (default: the shipped "
+                        "'default'); each is one axis value of the grid")
+    p.add_argument("--seeds", default=None, metavar="A-B|A,B,..", help="seeds of the grid")
+    p.add_argument("--objects", nargs="+", default=None, metavar="FILE",
+                   help="object set files (the format of bullet_world/objects/default.yaml), "
+                        "or 'shipped' (default: each config's own set)")
+    p.add_argument("--generated", default=None, metavar="A-B|A,B,..",
+                   help="object sets drawn by 'lexlcm objects generate' from these seeds, "
+                        "written into OUT/objects/")
+    p.add_argument("--preset", default=None, choices=["development", "evaluation"],
+                   help="the grid of seeds and object sets of docs/protocol.md")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override one config value in every run "
+                                             "(repeatable; VALUE is parsed as YAML)")
+    _out_arg(p, "sweep directory: OUT/<config>/<objects>/seed<N>/ and OUT/sweep.json "
+                "(default: results/<preset> or results/sweep)")
+    p.add_argument("--jobs", default=None, metavar="N",
+                   help="runs at once (default: the number of cores; with --executor ray, "
+                        "the cluster's CPUs)")
+    p.add_argument("--executor", default="local", choices=["local", "ray"],
+                   help="local: child processes on this host; ray: one Ray task a run "
+                        "(pip install lexlcm[cluster])")
+    p.add_argument("--address", default=None, metavar="HOST:PORT",
+                   help="the Ray cluster to use (default: start a local one)")
+    p.add_argument("--restart-dead", action="store_true",
+                   help="restart a child process of a run that dies instead of failing the run")
+    p.add_argument("--record", action="store_true", help="record every run as an LCM log")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def _add_world(p: argparse.ArgumentParser) -> None:
     _config_args(p)
 
@@ -142,6 +174,8 @@ def _add_testimages(p: argparse.ArgumentParser) -> None:
 COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] = {
     "run": ("lexlcm.experiment.run:main", "run the paper's experiment: world, learner and caregiver as "
             "separate processes over LCM, with results and plots", _add_run),
+    "sweep": ("lexlcm.experiment.sweep:main", "run a grid of configs x object sets x seeds, "
+              "several at once, resumable, on this host or on Ray", _add_sweep),
     "world": ("bullet_world.node:main", "the PyBullet world node (headless, lockstep)", _add_world),
     "learner": ("lexlcm.nodes.learner:main", "the learner node (perception, behaviour learning, "
                 "categorisation, association)", _add_learner),

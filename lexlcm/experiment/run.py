@@ -19,7 +19,8 @@ The run:
    ``summary.json`` and draws the plots.
 
 ``--seeds A-B`` runs several seeds one after another into ``OUT/seed<N>/`` and
-writes ``OUT/sweep.json`` (mean and spread of the success curves) and its plot.
+writes ``OUT/sweep.json`` (mean and spread of the success curves) and its plot
+(a sweep of one config: :mod:`lexlcm.experiment.sweep`, which is resumable).
 
 ``--resume OUT`` continues a run that stopped: it refuses a damaged learner
 checkpoint with one line (and names the previous good one) before starting anything.
@@ -37,8 +38,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from lexlcm.bus.transport import resolve_url
 from lexlcm.config.loader import Config, apply_override, load_from_args
@@ -87,8 +86,8 @@ class Child:
         return " | ".join(lines[-n:])
 
 
-def parse_seeds(text: str) -> list[int]:
-    """``0-4`` -> [0, 1, 2, 3, 4]; ``1,3,5`` -> [1, 3, 5]."""
+def parse_seeds(text: str, source: str = "--seeds") -> list[int]:
+    """``0-4`` -> [0, 1, 2, 3, 4]; ``1,3,5`` -> [1, 3, 5] (errors name ``source``)."""
     seeds: list[int] = []
     try:
         for part in text.split(","):
@@ -100,9 +99,9 @@ def parse_seeds(text: str) -> list[int]:
                 seeds.append(int(part))
     except ValueError as e:
         raise ConfigError(f"expected seeds like 0-9 or 1,3,5, got {text!r}",
-                          source="--seeds") from e
+                          source=source) from e
     if not seeds or any(s < 0 for s in seeds):
-        raise ConfigError(f"expected non-negative seeds, got {text!r}", source="--seeds")
+        raise ConfigError(f"expected non-negative seeds, got {text!r}", source=source)
     return seeds
 
 
@@ -253,14 +252,36 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     return summary
 
 
-class _ProgressMonitor:
-    """Shows the caregiver's progress (sent in its heartbeat state) as a progress bar."""
+#: Seconds between the plain progress lines printed when stderr is not a terminal.
+PLAIN_PROGRESS_PERIOD_S = 5.0
 
-    def __init__(self, config: Config, enabled: bool):
+
+def format_elapsed(seconds: float) -> str:
+    """``42 s``, ``3 min 05 s``, ``1 h 02 min``."""
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds} s"
+    if seconds < 3600:
+        return f"{seconds // 60} min {seconds % 60:02d} s"
+    return f"{seconds // 3600} h {seconds % 3600 // 60:02d} min"
+
+
+class _ProgressMonitor:
+    """Shows the caregiver's progress (sent in its heartbeat state).
+
+    On a terminal it is a progress bar; otherwise (CI, nohup, a log file) a plain line
+    on stderr every :data:`PLAIN_PROGRESS_PERIOD_S` seconds: the caregiver's state
+    (phase, trial, modules), the steps done of all and the time elapsed.
+    """
+
+    def __init__(self, config: Config, enabled: bool, clock=time.monotonic):
         self.enabled = enabled and config.data["run"]["progress"]
         self.node = None
         self.bar = None
         self.last_state = ""
+        self.steps = 0
+        self.clock = clock
+        self.started = self.last_line = clock()
         if not self.enabled:
             return
         from lexlcm.bus.node import Node
@@ -274,23 +295,33 @@ class _ProgressMonitor:
         exp = config.data["experiment"]
         total = exp["phase1_trials"] + exp["phase2_repetitions"] * len(exp["training_objects"]) \
             + exp["phase3_trials"]
-        self.bar = tqdm(total=total, unit="step", dynamic_ncols=True,
-                        disable=not sys.stderr.isatty())
+        self.total = total
+        if sys.stderr.isatty():
+            self.bar = tqdm(total=total, unit="step", dynamic_ncols=True)
 
     def _on_heartbeat(self, channel: str, msg) -> None:
         if msg.node != "caregiver" or msg.state == self.last_state:
             return
         self.last_state = msg.state
         counters = dict(zip(msg.counter_names, msg.counter_values))
+        self.steps = int(counters.get("progress", self.steps))
         if self.bar is not None:
-            self.bar.n = int(counters.get("progress", self.bar.n))
+            self.bar.n = self.steps
             self.bar.set_description_str(msg.state, refresh=True)
+
+    def line(self) -> str:
+        """The plain progress line."""
+        return (f"lexlcm run: {self.last_state or 'starting'}, step {self.steps}/{self.total}, "
+                f"elapsed {format_elapsed(self.clock() - self.started)}")
 
     def poll(self, timeout: float) -> None:
         if self.node is None:
             time.sleep(timeout)
             return
         self.node.spin_once(timeout)
+        if self.bar is None and self.clock() - self.last_line >= PLAIN_PROGRESS_PERIOD_S:
+            self.last_line = self.clock()
+            print(self.line(), file=sys.stderr, flush=True)
 
     def write(self, text: str) -> None:
         if self.bar is not None:
@@ -305,39 +336,20 @@ class _ProgressMonitor:
             self.node.close()
 
 
-def sweep(config: Config, seeds: list[int], out: Path, **kwargs) -> dict[str, Any]:
-    """Run every seed into ``out/seed<N>`` and write ``out/sweep.json``."""
-    summaries = []
-    for seed in seeds:
-        apply_override(config, "seed", seed, source="--seeds")
-        apply_override(config, "lcm.prefix", "", source="--seeds")
-        summaries.append(run_once(config, out / f"seed{seed}", **kwargs))
-        print(f"seed {seed}: " + _one_line(summaries[-1]), flush=True)
-    result = {"seeds": seeds, "summaries": summaries, "success": _spread(summaries)}
-    (out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
-    from lexlcm.experiment.plots import plot_results
-
-    plot_results(out)
-    return result
-
-
-def _spread(summaries: list[dict[str, Any]]) -> dict[str, Any]:
-    trials = sorted({e["trial"] for s in summaries for e in s["success"]})
-    table = np.full((len(summaries), len(trials)), np.nan)
-    for i, s in enumerate(summaries):
-        for e in s["success"]:
-            table[i, trials.index(e["trial"])] = e["mean"]
-    return {"seeds": [s["seed"] for s in summaries], "trial": trials,
-            "mean": np.nanmean(table, 0).tolist(), "std": np.nanstd(table, 0).tolist(),
-            "min": np.nanmin(table, 0).tolist(), "max": np.nanmax(table, 0).tolist()}
+def _rounded(value: float | None, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
 
 
 def _one_line(s: dict[str, Any]) -> str:
+    """The run's result in one line, its figures rounded (``-``: not measured)."""
     cons = s.get("module_consistency") or {}
     worst = min((v for v in cons.values() if v is not None), default=None)
-    return (f"modules={s['modules']} min_consistency={worst} bijection={s['hebbian_bijection']} "
-            f"success_before={s.get('success_before')} success_at_12={s.get('success_at_12')} "
-            f"trials_to_80={s['trials_to_80']} wall={s.get('wall_seconds')}s")
+    return (f"modules={s['modules']} min_consistency={_rounded(worst)} "
+            f"bijection={s['hebbian_bijection']} "
+            f"success_before={_rounded(s.get('success_before'))} "
+            f"success_at_12={_rounded(s.get('success_at_12'))} "
+            f"trials_to_80={s['trials_to_80'] if s['trials_to_80'] is not None else '-'} "
+            f"wall={_rounded(s.get('wall_seconds'), 0)} s")
 
 
 def _interrupt(signum, frame) -> None:
@@ -351,8 +363,10 @@ def main(args) -> int:
     kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
                   record=bool(args.record), progress=not args.quiet)
     if args.seeds:
+        from lexlcm.experiment.sweep import config_name, run_seeds
+
         out = Path(args.out or "results/sweep")
-        sweep(config, parse_seeds(args.seeds), out, **kwargs)
+        run_seeds(config, config_name(args.config), parse_seeds(args.seeds), out, **kwargs)
         print(f"results: {out}")
         return 0
     if args.resume:
