@@ -4,8 +4,9 @@
 Prints, for a 320x240 frame rendered in the PyBullet world (or a drawn one with
 --drawn), the time of perception with each feature plugin, and the time of one
 adaptive-network query (eqs. 8-9, 14) against J = 100, 1 000 and 10 000 units of
-256 dimensions. Figures are medians over repeats on this machine; nothing is
-asserted.
+256 dimensions, beside the plain dense numpy chi-square (eq. 14) from the same input
+to the same units, the floor any query of that size stands on. Figures are medians
+over repeats on this machine; nothing is asserted.
 
     python tools/bench_core.py [--repeats N] [--drawn]
 """
@@ -27,6 +28,13 @@ def median_ms(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1e3 * statistics.median(times)
+
+
+def plain_chi_square(x: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Eq. (14) from ``x`` to every row of ``centres``, dense, in plain numpy."""
+    total = x + centres
+    return np.divide((x - centres) ** 2, total, out=np.zeros_like(total),
+                     where=total != 0).sum(axis=1)
 
 
 def frame(drawn: bool) -> np.ndarray:
@@ -60,7 +68,8 @@ def main(argv=None) -> int:
         assert percept.found, "no object in the benchmark frame"
         print(f"  {ftype:18s} {median_ms(lambda: perception.perceive(rgb), args.repeats):7.3f} ms"
               f"  (object {percept.area_px} px, state {percept.state})")
-    print("adaptive network query (outputs for one 256-dim input), median ms")
+    print("adaptive network query (outputs for one 256-dim input) | plain numpy chi-square "
+          "to the same units, median ms")
     rng = np.random.default_rng(0)
     for units in (100, 1_000, 10_000):
         net = plugins.build("categorizer", {"type": "adaptive_network"}, key_path="net", dim=256)
@@ -71,7 +80,9 @@ def main(argv=None) -> int:
         net.load_state_dict({"dim": 256, "centres": centres, "weights": weights, "n_updates": 0})
         x = rng.dirichlet(np.full(256, 0.05))
         repeats = max(5, args.repeats // (1 + units // 1000))
-        print(f"  J = {net.n_units:6d} units: {median_ms(lambda: net.outputs(x), repeats):8.3f} ms"
+        network_ms = median_ms(lambda: net.outputs(x), repeats)
+        plain_ms = median_ms(lambda: plain_chi_square(x, centres), repeats)
+        print(f"  J = {net.n_units:6d} units: {network_ms:8.3f} ms | {plain_ms:8.3f} ms"
               f"  ({net.n_categories} categories)")
     return 0
 
