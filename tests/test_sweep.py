@@ -179,6 +179,24 @@ def test_a_sweep_refuses_to_mix_another_config_into_its_out(resumed, restore_sig
     assert "another --out" in err
 
 
+@pytest.mark.udpm
+def test_failed_runs_are_listed_and_the_sweep_exits_1_after_the_others(tmp_path):
+    """Runs that cannot open their bus (a bad multicast port) fail at start; the sweep runs
+    every run of the grid, lists each with its error and ends with one line, status 1."""
+    out = tmp_path / "failing"
+    proc = subprocess.run(sweep_argv(write_config(tmp_path), out, "--jobs", "2", "--set",
+                                     "lcm.url=udpm://239.255.76.67:70000?ttl=0"),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("lexlcm sweep: error: 2 of 2 runs failed, e.g. short/shipped/seed")
+    listing = json.loads((out / "sweep.json").read_text())
+    assert listing["failed"] == 2 and listing["done"] == 0
+    for run in listing["runs"]:
+        assert run["status"] == "failed" and "Bad multicast port" in run["error"]
+        assert "lexlcm run: error:" in (out / run["dir"] / "run.log").read_text()
+
+
 # ---------------------------------------------------------------- without runs
 @pytest.fixture
 def restore_sigterm():
@@ -210,6 +228,10 @@ BAD_ARGUMENTS = {
                          "drop --seeds"),
     "address without ray": (["--seeds", "0", "--address", "head:6379"],
                             "--address: a cluster's address needs --executor ray"),
+    "missing test images": (["--seeds", "0", "--set", "experiment.test_images_file=no.npz"],
+                            "--set: experiment.test_images_file: no such file"),
+    "a robot's config": (["--seeds", "0", "--set", "run.world=driver"],
+                         "--set: run.world: a sweep runs the PyBullet world"),
 }
 
 
@@ -279,6 +301,25 @@ def test_run_progress_is_a_plain_line_every_few_seconds(fake_clock, capsys):
         assert capsys.readouterr().err.endswith("elapsed 3 min 07 s\n")
     finally:
         monitor.close()
+
+
+def test_sweep_progress_is_a_plain_line_every_few_seconds(fake_clock, capsys):
+    from lexlcm.experiment import sweep
+
+    meter = sweep.SweepProgress(total=12, done=4, enabled=True, clock=fake_clock)
+    meter.update(running=2)
+    assert capsys.readouterr().err == ""
+    fake_clock.advance(sweep.PLAIN_PROGRESS_PERIOD_S)
+    meter.update(running=2, finished=1)
+    assert capsys.readouterr().err == "sweep: 5/12 runs done, 2 running, elapsed 10 s\n"
+    fake_clock.advance(sweep.PLAIN_PROGRESS_PERIOD_S / 2)
+    meter.update(running=1, failed=1)
+    assert capsys.readouterr().err == ""
+    fake_clock.advance(sweep.PLAIN_PROGRESS_PERIOD_S / 2)
+    meter.update(running=1)
+    assert capsys.readouterr().err == ("sweep: 5/12 runs done, 1 running, 1 failed, "
+                                       "elapsed 20 s\n")
+    meter.close()
 
 
 def test_the_final_line_rounds_its_figures():

@@ -79,6 +79,9 @@ CPUS_PER_RAY_RUN = 1
 #: Seconds between the plain progress lines printed when stderr is not a terminal.
 PLAIN_PROGRESS_PERIOD_S = 10.0
 
+#: Config keys that name a file a run reads (a Ray task carries their contents).
+INPUT_FILE_KEYS = ("world.objects", "experiment.test_images_file")
+
 #: Files of a run directory a Ray task does not send back (see the module docstring).
 NOT_SENT_BACK = ("test_images.npz",)
 RECORDED_LOG = "run.lcmlog"
@@ -233,6 +236,10 @@ def plan(configs: list[str | None], overrides: list[str], blocks: Iterable[Block
             raise ConfigError(f"a sweep runs the PyBullet world, the config's is "
                               f"{config.data['run']['world']!r}",
                               source=config.origin("run.world"), key_path="run.world")
+        for key in INPUT_FILE_KEYS:
+            given = config.get(key)
+            if given and not Path(given).is_file():
+                raise ConfigError("no such file", source=config.origin(key), key_path=key)
         bases.append((config_name(source), config))
     _refuse_duplicates([name for name, _ in bases], "CONFIG")
     runs = []
@@ -528,7 +535,7 @@ class RayPool:
     def start(self, run: PlannedRun, directory: Path) -> None:
         config = Config(data=copy.deepcopy(run.config.data), source=run.config.source)
         inputs = {}
-        for key in ("world.objects", "experiment.test_images_file"):
+        for key in INPUT_FILE_KEYS:
             given = config.get(key)
             if given:
                 inputs[key] = Path(given).read_bytes()
@@ -734,9 +741,9 @@ def execute(runs: list[PlannedRun], out: Path, pool_factory, *, progress: bool =
             else:
                 todo.append((run, state))
         _write_sweep_json(runs, out, {})
+        pool = pool_factory(lock.fd) if todo else None
         meter = SweepProgress(len(runs), len(runs) - len(todo), progress)
         say = report_each or (lambda run, text: meter.write(text))
-        pool = pool_factory(lock.fd) if todo else None
         try:
             queue = list(todo)
             while queue or (pool and pool.running):
