@@ -196,6 +196,11 @@ class World:
         self.objects = load_objects() if objects is None else objects
         self.seed = int(seed)
         self.client = p.connect(p.DIRECT)
+        self._split = None
+        if self.config.split_render:
+            from bullet_world.split_render import SplitRenderer
+
+            self._split = SplitRenderer(self.config, self.objects)
         self._physics_steps = 0
         self._frames = 0
         self._object: ObjectBody | None = None
@@ -207,7 +212,10 @@ class World:
     # ------------------------------------------------------------------ lifecycle
 
     def close(self) -> None:
-        """Disconnect the physics client (idempotent)."""
+        """Disconnect the physics client and stop the render worker (idempotent)."""
+        if self._split is not None:
+            self._split.close()
+            self._split = None
         if self.client is not None and self.client >= 0:
             if p.isConnected(physicsClientId=self.client):
                 p.disconnect(physicsClientId=self.client)
@@ -340,6 +348,8 @@ class World:
     def render(self) -> np.ndarray:
         """The robot camera's current frame, ``uint8`` of shape ``(height, width, 3)``."""
         self._frames += 1
+        if self._split is not None:
+            return self._split.render(self._camera(), self.client)
         return cam.render(self._camera(), self.config, client=self.client)
 
     def ground_truth(self) -> GroundTruth:
@@ -418,6 +428,8 @@ class World:
         self._object = build_object(spec, ox, oy, object_yaw, client=self.client)
         self._robot = build_robot(self.config, rx, ry, robot_yaw, floor=self._floor,
                                   client=self.client)
+        if self._split is not None:
+            self._split.rebuild(spec.name)
         self._simulate(max(1, round(self.config.place_settle_s / self.config.time_step_s)))
 
     def _simulate(self, n: int, each: Callable[[int], bool] | None = None) -> int:

@@ -101,7 +101,10 @@ learner:
   # Table 1: W_limit 0.0
   label_policy: {type: behavior_first, w_limit: 0.0}
 
-world: {}
+world:
+  # Each frame is drawn as two halves at once, the bottom one in a worker process: the
+  # same pixels (tests/world/test_split_render.py) in about half the time on two cores.
+  split_render: true
 
 experiment:
   training_objects: [ball, box, cylinder, car]

@@ -1,0 +1,196 @@
+"""The camera frame rendered in two halves at once: this process draws the top, a worker the bottom.
+
+PyBullet's CPU renderer (``ER_TINY_RENDERER``) costs most of a world step, and
+in the experiment's lockstep nothing else runs while it draws. A frame drawn as
+two half-height images, each with the projection matrix that maps its half of
+the view onto the whole of a half-height viewport, is the same frame, pixel for
+pixel (``tests/world/test_split_render.py`` checks it on frames of every
+object). So :class:`SplitRenderer` keeps a worker process with a scene of its
+own (the same floor, object and robot, built the same way, never simulated),
+puts that scene into the world's state before each frame (every body's base
+pose and joint positions: what the renderer reads), and draws the bottom half
+there while the world draws the top half.
+
+The worker is a spawned process (never a fork of a process with LCM threads);
+the state and the pixels pass through shared memory, and two bytes through a
+pipe per frame.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from multiprocessing import shared_memory
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from bullet_world.bodies import build_floor, build_object, build_robot
+from bullet_world.config import WorldConfig
+from bullet_world.object_set import ObjectSet
+
+__all__ = ["SplitRenderer", "half_projection", "render_rows", "scene_state"]
+
+#: Body base pose (position 3, quaternion 4) and up to this many joint positions.
+MAX_JOINTS = 32
+_STATE_WIDTH = 7 + MAX_JOINTS
+#: Most bodies a scene has (floor, object, robot).
+MAX_BODIES = 8
+
+
+def half_projection(projection_matrix: tuple[float, ...], top: bool) -> list[float]:
+    """The column-major projection matrix that shows the top (or bottom) half of the
+    view on a viewport of half the height: clip-space y' = 2 y - w (top) or 2 y + w."""
+    m = np.asarray(projection_matrix, dtype=np.float64).reshape(4, 4).T  # row-major
+    shift = np.eye(4)
+    shift[1, 1] = 2.0
+    shift[1, 3] = -1.0 if top else 1.0
+    return (shift @ m).T.reshape(-1).tolist()
+
+
+def render_rows(view: Any, config: WorldConfig, top: bool, *, client: int) -> np.ndarray:
+    """The top or bottom half (``height // 2`` rows) of :func:`bullet_world.camera.render`."""
+    rows = view.height // 2
+    _, _, rgba, _, _ = p.getCameraImage(
+        view.width, rows, list(view.view_matrix), half_projection(view.projection_matrix, top),
+        lightDirection=config.light_direction, lightAmbientCoeff=config.light_ambient,
+        lightDiffuseCoeff=config.light_diffuse, lightSpecularCoeff=0.0, shadow=0,
+        renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
+    return np.asarray(rgba, dtype=np.uint8).reshape(rows, view.width, 4)[:, :, :3]
+
+
+def scene_state(client: int) -> np.ndarray:
+    """``(bodies, 7 + MAX_JOINTS)``: each body's base position and quaternion, then its
+    joint positions (what the renderer needs to place every link)."""
+    n = p.getNumBodies(physicsClientId=client)
+    if n > MAX_BODIES:
+        raise ValueError(f"a scene of {n} bodies; the split renderer holds {MAX_BODIES}")
+    out = np.zeros((n, _STATE_WIDTH))
+    for i in range(n):
+        body = p.getBodyUniqueId(i, physicsClientId=client)
+        position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=client)
+        out[i, :3], out[i, 3:7] = position, orientation
+        joints = p.getNumJoints(body, physicsClientId=client)
+        if joints > MAX_JOINTS:
+            raise ValueError(f"body {body} has {joints} joints; the split renderer holds "
+                             f"{MAX_JOINTS}")
+        if joints:
+            states = p.getJointStates(body, list(range(joints)), physicsClientId=client)
+            out[i, 7:7 + joints] = [s[0] for s in states]
+    return out
+
+
+def _apply_state(state: np.ndarray, client: int) -> None:
+    for i in range(p.getNumBodies(physicsClientId=client)):
+        body = p.getBodyUniqueId(i, physicsClientId=client)
+        p.resetBasePositionAndOrientation(body, state[i, :3].tolist(), state[i, 3:7].tolist(),
+                                          physicsClientId=client)
+        for j in range(p.getNumJoints(body, physicsClientId=client)):
+            p.resetJointState(body, j, float(state[i, 7 + j]), physicsClientId=client)
+
+
+def _worker(conn, config_values: dict[str, Any], objects: ObjectSet, state_name: str,
+            pixels_name: str, width: int, height: int) -> None:
+    """The worker's loop: ``scene`` commands rebuild, ``frame`` commands draw the bottom half."""
+    config = WorldConfig.from_dict(config_values)
+    client = p.connect(p.DIRECT)
+    state_shm = shared_memory.SharedMemory(name=state_name)
+    pixels_shm = shared_memory.SharedMemory(name=pixels_name)
+    state = np.ndarray((MAX_BODIES, _STATE_WIDTH), np.float64, buffer=state_shm.buf)
+    pixels = np.ndarray((height - height // 2, width, 3), np.uint8, buffer=pixels_shm.buf)
+    try:
+        while True:
+            command = conn.recv()
+            if command[0] == "scene":
+                _, object_name, view_rows = command
+                p.resetSimulation(physicsClientId=client)
+                floor = build_floor(config, client=client)
+                if object_name is not None:
+                    build_object(objects[object_name], 0.0, 0.0, 0.0, client=client)
+                build_robot(config, 0.0, 0.0, 0.0, floor=floor, client=client)
+                conn.send(("ok",))
+            elif command[0] == "frame":
+                _, view = command
+                _apply_state(state, client)
+                pixels[:] = render_rows(view, config, top=False, client=client)
+                conn.send(("ok",))
+            else:
+                return
+    finally:
+        del state, pixels
+        state_shm.close()
+        pixels_shm.close()
+        p.disconnect(physicsClientId=client)
+
+
+class SplitRenderer:
+    """Renders a world's frames in two halves, the bottom one in a worker process.
+
+    Call :meth:`rebuild` after every scene rebuild (same object, same order of
+    bodies), then :meth:`render` for each frame; :meth:`close` at the end.
+
+    Args:
+        config: the world's parameters (the camera size must have an even height).
+        objects: the world's object set.
+    """
+
+    def __init__(self, config: WorldConfig, objects: ObjectSet):
+        if config.image_height % 2:
+            raise ValueError(f"split rendering needs an even image height, got "
+                             f"{config.image_height}")
+        self.config = config
+        width, height = config.image_width, config.image_height
+        self._state_shm = shared_memory.SharedMemory(create=True,
+                                                     size=MAX_BODIES * _STATE_WIDTH * 8)
+        self._pixels_shm = shared_memory.SharedMemory(create=True,
+                                                      size=(height // 2) * width * 3)
+        self._state = np.ndarray((MAX_BODIES, _STATE_WIDTH), np.float64,
+                                 buffer=self._state_shm.buf)
+        self._pixels = np.ndarray((height // 2, width, 3), np.uint8, buffer=self._pixels_shm.buf)
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._process = ctx.Process(
+            target=_worker, name="lexlcm-render", daemon=True,
+            args=(child, config.to_dict(), objects, self._state_shm.name, self._pixels_shm.name,
+                  width, height))
+        self._process.start()
+        child.close()
+
+    def _ask(self, command: tuple) -> None:
+        self._conn.send(command)
+        if not self._conn.poll(30.0):
+            raise RuntimeError("the render worker did not answer within 30 s")
+        self._conn.recv()
+
+    def rebuild(self, object_name: str | None) -> None:
+        """The world rebuilt its scene with this object (None: floor and robot only)."""
+        self._ask(("scene", object_name, None))
+
+    def render(self, view: Any, client: int) -> np.ndarray:
+        """The frame of ``view`` in the world's ``client``, as :func:`camera.render` draws it."""
+        state = scene_state(client)
+        self._state[:len(state)] = state
+        self._conn.send(("frame", view))
+        top = render_rows(view, self.config, top=True, client=client)
+        if not self._conn.poll(30.0):
+            raise RuntimeError("the render worker did not answer within 30 s")
+        self._conn.recv()
+        return np.concatenate([top, self._pixels])
+
+    def close(self) -> None:
+        """Stop the worker and free the shared memory (idempotent)."""
+        if self._process is not None:
+            try:
+                self._conn.send(("stop",))
+            except (BrokenPipeError, OSError):
+                pass
+            self._process.join(5.0)
+            if self._process.is_alive():
+                self._process.kill()
+            self._process = None
+            self._conn.close()
+            del self._state, self._pixels
+            self._state_shm.close()
+            self._state_shm.unlink()
+            self._pixels_shm.close()
+            self._pixels_shm.unlink()
