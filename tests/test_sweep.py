@@ -258,6 +258,21 @@ def test_the_ray_executor_without_ray_says_how_to_install_it(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_cluster_address_where_nothing_answers_is_one_line(tmp_path, capsys,
+                                                           restore_sigterm):
+    import socket
+
+    with socket.socket() as probe:  # a port that was free a moment ago: nothing listens
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    code = cli.main(["sweep", "--seeds", "0", "--executor", "ray", "--address",
+                     f"127.0.0.1:{port}", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1
+    assert err.startswith(f"lexlcm sweep: error: --address 127.0.0.1:{port}: nothing answers")
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_evaluation_preset_is_the_protocols_grid():
     runs = plan(["default"], [], PRESETS["evaluation"])
     grid = [(r.objects.name, r.seed) for r in runs]

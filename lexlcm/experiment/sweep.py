@@ -502,6 +502,22 @@ def _import_ray():
     return ray
 
 
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Refuse in one line a cluster address where nothing answers (Ray itself retries
+    for minutes). ``ray://`` addresses and names Ray resolves itself are left to Ray."""
+    import socket
+
+    host, _, port = address.rpartition(":")
+    if address.startswith("ray://") or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise ConfigError(f"nothing answers there ({e.strerror or e}): is the cluster's head "
+                          "up (ray start --head) and is this its GCS port?",
+                          source=f"--address {address}") from e
+
+
 class RayPool:
     """Runs as Ray tasks (:func:`run_on_worker`) on the cluster at ``address``.
 
@@ -845,6 +861,8 @@ def main(args) -> int:
     blocks = blocks_from_args(args)
     if args.executor == "ray":
         _import_ray()  # before anything is written: one line if Ray is missing
+        if args.address:
+            check_reachable(args.address)
     out = Path(args.out or f"results/{args.preset or 'sweep'}")
     runs = plan(args.configs or [None], args.overrides, blocks)
     produce_generated(runs, out, say=lambda text: print(text, file=sys.stderr, flush=True))
