@@ -5,8 +5,10 @@ The run:
 1. resolves the config (file, ``--set``, ``--seed``), gives the run a channel
    prefix of its own (unless the config sets one) so that runs on one host
    cannot hear each other, and writes the exact config to ``OUT/config.yaml``;
-2. renders the test images of section 3.5 once into ``OUT/test_images.npz``
-   (or uses ``experiment.test_images_file``);
+2. puts the test images of section 3.5 into ``OUT/test_images.npz``, rendered
+   once per machine and object set and then taken from a cache
+   (:func:`lexlcm.experiment.testimages.cached_test_images`), or uses
+   ``experiment.test_images_file``;
 3. starts ``lexlcm world`` (or ``lexlcm driver``), ``lexlcm learner`` and
    ``lexlcm caregiver`` as child processes on the config it wrote, and watches
    them: a child that dies stops the run with a message naming it (or, with
@@ -121,7 +123,7 @@ def prepare(config: Config, out: Path) -> Path:
 
 
 def ensure_test_images(config: Config, out: Path) -> Path:
-    """The test images of section 3.5, rendered once per results directory."""
+    """The test images of section 3.5 in ``out``, rendered once per machine (a cache)."""
     given = config.data["experiment"]["test_images_file"]
     if given:
         path = Path(given)
@@ -131,9 +133,9 @@ def ensure_test_images(config: Config, out: Path) -> Path:
         return path
     path = out / "test_images.npz"
     if not path.exists():
-        from lexlcm.experiment.testimages import generate_for_config
+        from lexlcm.experiment.testimages import cached_test_images
 
-        generate_for_config(config.data, path)
+        cached_test_images(config.data, path)
     return path
 
 
