@@ -84,7 +84,8 @@ def test_plot_redraws_from_a_results_directory(tmp_path):
     events = [{"event": "trial", "phase": 1, "trial": 0, "object": "ball", "module": 0,
                "created": True, "n_modules": 1, "reliability": [0.2],
                "action_value_error": [0.8]},
-              {"event": "label", "count": 1, "labels": ["ball"], "hebbian": [[0.1]]},
+              {"event": "label", "count": 1, "object": "ball", "word": "ball",
+               "labels": ["ball"], "hebbian": [[0.1]]},
               {"event": "evaluation", "trial": 0, "mean": 0.25, "per_object": {"new_ball": 0.25}}]
     (out / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
     (out / "config.yaml").write_text(yaml.safe_dump({"learner": {"behavior":

@@ -113,7 +113,8 @@ RUN_PARAMS: dict[str, Param] = {
     "restart_dead": Param(bool, False, "restart a child that dies instead of stopping the run"),
     "max_restarts": Param(int, 3, "restarts per child before the run stops", low=0),
     "record_log": Param(bool, False, "record the whole run as an LCM log (run.lcmlog)"),
-    "progress": Param(bool, True, "show a progress bar on a terminal"),
+    "progress": Param(bool, True, "show progress: a bar on a terminal, else a plain "
+                                   "line every few seconds"),
 }
 
 SECTIONS: dict[str, Any] = {

@@ -290,9 +290,10 @@ def plot_results(directory: str | Path, dq_threshold: float | None = None) -> li
         written.append(fig12_hebbian(events, directory / "fig12_hebbian.png"))
         written.append(fig13_success(events, directory / "fig13_success.png"))
     sweep_file = directory / "sweep.json"
-    if sweep_file.exists():
-        written.append(sweep_success(json.loads(sweep_file.read_text())["success"],
-                                     directory / "sweep_success.png"))
+    # a grid's top-level sweep.json lists its runs; each group's has the success curves
+    sweep = json.loads(sweep_file.read_text()) if sweep_file.exists() else {}
+    if "success" in sweep:
+        written.append(sweep_success(sweep["success"], directory / "sweep_success.png"))
     if not written:
         raise LexlcmError(f"{directory}: no events.jsonl or sweep.json to plot")
     return written
