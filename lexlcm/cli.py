@@ -170,6 +170,34 @@ def _add_testimages(p: argparse.ArgumentParser) -> None:
     p.add_argument("--per-object", type=int, default=None, help="views per object")
 
 
+def _add_objects(p: argparse.ArgumentParser) -> None:
+    def check_args(q: argparse.ArgumentParser) -> None:
+        # the defaults live in bullet_world.checks (not imported here: it loads pybullet)
+        q.add_argument("--trials", type=int, default=None, metavar="N",
+                       help="kicks per object in the physics check (default 4: along and "
+                            "across its axis, from both ends)")
+        q.add_argument("--views", type=int, default=None, metavar="N",
+                       help="views per object in the difficulty check (default 6)")
+
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    gen = actions.add_parser("generate", help="draw an object set from a seed, redrawn until "
+                             "it passes both checks, and write it",
+                             description="draw an object set from a seed (four training and "
+                             "four new objects, one of each rolling class), redraw until it "
+                             "passes both checks, write it as YAML")
+    gen.add_argument("--seed", type=int, default=0, help="seed of the draw (default 0)")
+    gen.add_argument("--out", required=True, metavar="FILE", help="object file to write")
+    gen.add_argument("--quiet", action="store_true", help="no line per check while drawing")
+    check_args(gen)
+    check = actions.add_parser("check", help="run the physics and difficulty checks on an "
+                               "object file; exit 0 if both pass, 1 if one fails",
+                               description="run the physics (kick table) and difficulty "
+                               "(colour alone) checks on an object file; exit 0 if both pass, "
+                               "1 if one fails, 2 if the file is not a valid object set")
+    check.add_argument("file", metavar="FILE", help="object file (YAML)")
+    check_args(check)
+
+
 #: name -> (module:function, one-line help, argument builder)
 COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] = {
     "run": ("lexlcm.experiment.run:main", "run the paper's experiment: world, learner and caregiver as "
@@ -196,6 +224,8 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
     "config": ("lexlcm.config.cli:main", "show, check or list configs and plugins", _add_config),
     "testimages": ("lexlcm.experiment.testimages:main", "render the labelled test images of "
                    "section 3.5 to an .npz file", _add_testimages),
+    "objects": ("lexlcm.experiment.objects:main", "generate an object set from a seed, or check "
+                "one: rolling preferences and the paper's colour difficulty", _add_objects),
 }
 
 

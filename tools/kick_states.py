@@ -10,6 +10,8 @@ range ``[min..max]``; nothing is asserted (the targets are in docs/world.md).
 
 States: 0 and 6 = the long axis vertical in the image (along the kick), 3 =
 horizontal (across the kick), 1, 2, 4, 5 in between, 7 = round (no axis).
+The kicks come from :func:`bullet_world.checks.kick_rewards_by_state`, which
+``lexlcm objects check`` uses with set poses.
 
     python tools/kick_states.py [--seed 1] [--trials 60] [--objects car box]
 """
@@ -19,28 +21,14 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from collections import defaultdict
 
 import numpy as np
 
-from bullet_world.world import ACTION_KICK, World
-from lexlcm import plugins
+from bullet_world.checks import kick_rewards_by_state
+from bullet_world.world import World
 
 DEFAULT_OBJECTS = ("car", "cylinder", "box", "ball",
                    "new_car", "new_cylinder", "new_box", "new_ball")
-
-
-def kick_rewards_by_state(world: World, name: str, n_trials: int) -> dict[int, list[float]]:
-    """Rewards of one kick in trials ``0 .. n_trials - 1`` of ``name``, keyed by perceived state."""
-    features = plugins.build("features", {"type": "uv_histogram"}, key_path="features")
-    perception = plugins.build("perception", {"type": "green_carpet"}, key_path="perception",
-                               features=features)
-    rewards: dict[int, list[float]] = defaultdict(list)
-    for i in range(n_trials):
-        observation = world.start_trial(name, i)
-        state = perception.perceive(observation.rgb).state
-        rewards[state].append(world.step(ACTION_KICK).reward)
-    return dict(rewards)
 
 
 def format_states(name: str, rewards: dict[int, list[float]]) -> str:
