@@ -28,6 +28,7 @@ One trial (section 3.3):
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -197,7 +198,9 @@ class World:
         self.seed = int(seed)
         self.client = p.connect(p.DIRECT)
         self._split = None
-        if self.config.split_render:
+        # a second core to draw on: this process may run on two CPUs or more (a sweep
+        # that runs one experiment per core pins each to one, and then it would not pay)
+        if self.config.split_render and len(os.sched_getaffinity(0)) >= 2:
             from bullet_world.split_render import SplitRenderer
 
             self._split = SplitRenderer(self.config, self.objects)

@@ -360,3 +360,16 @@ def test_every_run_directory_is_distinct_in_a_grid_of_two_configs(tmp_path):
     assert {r.config.data["experiment"]["phase3_trials"] for r in runs
             if r.config_name == "other"} == {3}
 
+
+
+@pytest.mark.parametrize("jobs, cpus, want", [
+    (1, [0, 1], [[0, 1]]),                       # one run at a time: not pinned
+    (2, [0, 1], [[0], [1]]),                     # a CPU each
+    (3, [0, 1], [[0], [1], [0]]),                # more runs than CPUs: round the CPUs
+    (2, [0, 1, 2, 3, 4], [[0, 1], [2, 3]]),      # a share each, the rest left free
+    (4, [4, 6, 8, 10], [[4], [6], [8], [10]]),   # the CPUs the sweep may use, in order
+], ids=["one-run", "two-on-two", "three-on-two", "two-on-five", "four-on-four"])
+def test_runs_at_once_are_spread_over_the_cpus(jobs, cpus, want):
+    from lexlcm.experiment.sweep import slot_cpus
+
+    assert [slot_cpus(slot, jobs, cpus) for slot in range(len(want))] == want

@@ -78,7 +78,9 @@ def one_run(python: str, cmd_args: list[str], env: dict[str, str], out: Path) ->
     cmd = [python, "-m", "lexlcm", "run", *cmd_args, "--out", str(out), "--quiet"]
     started = dt.datetime.now()
     t0 = time.monotonic()
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
+    # from a directory of its own: ``python -m`` puts the working directory first on
+    # sys.path, and a checkout's lexlcm/ there would shadow the revision being run
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=out.parent)
     total = time.monotonic() - t0
     if proc.returncode != 0:
         raise SystemExit(f"bench_run: {' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
@@ -105,7 +107,10 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error("--repeats must be at least 1")
-    cmd_args = ([args.config] if args.config else []) + ["--seed", str(args.seed)]
+    config = args.config
+    if config and Path(config).exists():
+        config = str(Path(config).resolve())
+    cmd_args = ([config] if config else []) + ["--seed", str(args.seed)]
     for o in args.overrides:
         cmd_args += ["--set", o]
     with tempfile.TemporaryDirectory() as tmp:

@@ -53,7 +53,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -375,6 +375,38 @@ def _die_with_parent() -> None:
         ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
+#: First multicast port of the pool's slots (slot k: SLOT_PORT + k), off LCM's 7667 and
+#: the tests' ports.
+SLOT_PORT = 7670
+
+
+def slot_url(slot: int) -> str:
+    """The bus of pool slot ``slot``: host-local multicast on a port of its own.
+
+    On one multicast port every process receives every run's packets and LCM
+    drops the other runs' channels only after reassembling them; a camera frame is
+    230 kB, so runs at once would each take in the other's frames.
+    """
+    return f"udpm://239.255.76.67:{SLOT_PORT + slot}?ttl=0&recv_buf_size=2097152"
+
+
+def slot_cpus(slot: int, jobs: int, cpus: Sequence[int]) -> list[int]:
+    """The CPUs the run in pool slot ``slot`` of ``jobs`` is kept on.
+
+    A run's processes take turns (lockstep), so one run keeps about one CPU busy;
+    runs at once are spread over the CPUs this sweep may use, each on its own share
+    (one CPU each when there are at least as many runs as CPUs), so that no two
+    runs fight over a core while another idles. One run at a time is not pinned.
+    """
+    cpus = sorted(cpus)
+    if jobs <= 1:
+        return cpus
+    if jobs >= len(cpus):
+        return [cpus[slot % len(cpus)]]
+    share = len(cpus) // jobs
+    return cpus[slot * share:(slot + 1) * share]
+
+
 def _last_error(log_path: Path, code: int) -> str:
     try:
         lines = [ln for ln in log_path.read_text(errors="replace").splitlines() if ln.strip()]
@@ -402,6 +434,8 @@ class LocalPool:
         self.options = options
         self.inherited = () if inherited_fd is None else (inherited_fd,)
         self.active: dict[int, tuple[PlannedRun, subprocess.Popen, Path]] = {}
+        self.cpus = sorted(os.sched_getaffinity(0))
+        self.slots: dict[int, int] = {}  # pid -> pool slot
 
     def start(self, run: PlannedRun, directory: Path) -> None:
         config_path = directory / "config.yaml"
@@ -413,15 +447,27 @@ class LocalPool:
         if self.options.restart_dead:
             argv.append("--restart-dead")
         log_path = directory / "run.log"
+        slot = min(set(range(self.capacity)) - set(self.slots.values()))
+        cpus = slot_cpus(slot, self.capacity, self.cpus)
+
+        def before_exec() -> None:
+            _die_with_parent()
+            os.sched_setaffinity(0, cpus)
+
+        env = dict(os.environ)
+        if self.capacity > 1 and not env.get("LCM_DEFAULT_URL") \
+                and not run.config.data["lcm"]["url"]:
+            env["LCM_DEFAULT_URL"] = slot_url(slot)
         with open(log_path, "wb") as log:
             # A session of its own: a Ctrl-C at the terminal reaches the sweep only,
             # which stops every run in order (stop()). The sweep starts runs from its
             # one thread, where preexec_fn is safe.
             proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
                                     stdin=subprocess.DEVNULL, start_new_session=True,
-                                    preexec_fn=_die_with_parent,  # noqa: PLW1509
-                                    pass_fds=self.inherited)
+                                    preexec_fn=before_exec,  # noqa: PLW1509
+                                    pass_fds=self.inherited, env=env)
         self.active[proc.pid] = (run, proc, log_path)
+        self.slots[proc.pid] = slot
 
     @property
     def running(self) -> int:
@@ -436,6 +482,7 @@ class LocalPool:
                 code = proc.poll()
                 if code is not None:
                     del self.active[pid]
+                    self.slots.pop(pid, None)
                     ended.append((run, None if code == 0 else _last_error(log_path, code)))
             if ended or time.monotonic() >= deadline:
                 return ended
@@ -454,6 +501,7 @@ class LocalPool:
                 proc.kill()
                 proc.wait(5)
         self.active.clear()
+        self.slots.clear()
 
     def close(self) -> None:
         self.stop()

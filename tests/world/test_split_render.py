@@ -46,3 +46,23 @@ def test_split_frames_equal_whole_frames_pixel_for_pixel():
         whole.close()
         split.close()
     split.close()  # idempotent
+
+
+def test_a_world_kept_on_one_cpu_draws_frames_whole(tmp_path):
+    """A sweep pins each of several runs to one CPU; there a worker would only wait."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import os; os.sched_setaffinity(0, [min(os.sched_getaffinity(0))]); "
+            "from bullet_world.world import World; "
+            "w = World({'split_render': True}); print(w._split is None); w.close()")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    assert out[-1] == "True"
+    if len(os.sched_getaffinity(0)) >= 2:
+        world = World({"split_render": True})
+        try:
+            assert world._split is not None
+        finally:
+            world.close()
