@@ -35,7 +35,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from hardware_driver.camera import Camera, FrameSequencer, frame_to_msg, open_camera
+from hardware_driver.camera import Camera, FrameSequencer, frame_to_msg
+from hardware_driver.camera_sources import open_camera
 from hardware_driver.config import DriverConfig
 from hardware_driver.geometry import (
     IDENTITY,

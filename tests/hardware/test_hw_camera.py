@@ -6,15 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware_driver.camera import (
-    CameraExhausted,
-    Frame,
-    FrameSequencer,
-    ImageSequenceCamera,
-    V4L2Camera,
-    frame_to_msg,
-    open_camera,
-)
+from hardware_driver.camera import CameraExhausted, Frame, FrameSequencer, frame_to_msg
+from hardware_driver.camera_images import ImageSequenceCamera
+from hardware_driver.camera_sources import open_camera
+from hardware_driver.camera_v4l2 import V4L2Camera
 from hardware_driver.config import DriverConfig
 from lexlcm.bus.conversions import image_from_msg
 from lexlcm.errors import HardwareError

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from hardware_driver import dc1394
-from hardware_driver.camera import open_camera
+from hardware_driver.camera_firefly2 import FireFly2Camera
+from hardware_driver.camera_sources import open_camera
 from hardware_driver.config import DriverConfig
 from lexlcm.errors import HardwareError
 
@@ -86,7 +87,7 @@ def test_layout_against_offsetof_compiled_now(tmp_path):
 
 
 def test_missing_library_is_one_clear_line():
-    camera = dc1394.FireFly2Camera(library_names=("libdc1394-not-here.so.99",))
+    camera = FireFly2Camera(library_names=("libdc1394-not-here.so.99",))
     with pytest.raises(HardwareError) as info:
         camera.open()
     message = str(info.value)
@@ -111,7 +112,7 @@ def test_enumeration_returns_guid_unit_pairs():
 def test_no_camera_on_the_bus_is_one_clear_line():
     if dc1394.enumerate_cameras():
         pytest.skip("an IEEE 1394 camera is attached; this test is for a bus without one")
-    camera = dc1394.FireFly2Camera()
+    camera = FireFly2Camera()
     with pytest.raises(HardwareError) as info:
         camera.open()
     message = str(info.value)
@@ -124,7 +125,7 @@ def test_no_camera_on_the_bus_is_one_clear_line():
 @pytest.mark.skipif(not LIBRARY_PRESENT or not dc1394.enumerate_cameras(),
                     reason="needs a FireFly2 (any IIDC camera) on the IEEE 1394 bus")
 def test_capture_from_a_real_camera():
-    with dc1394.FireFly2Camera() as camera:
+    with FireFly2Camera() as camera:
         frames = [camera.grab(1.0) for _ in range(5)]
     assert all(f is not None for f in frames)
     assert frames[0].pixels.shape == (240, 320, 2)
@@ -136,7 +137,7 @@ def test_capture_from_a_real_camera():
 def test_open_camera_builds_a_firefly2_with_the_configured_mode():
     camera = open_camera("firefly2:00b09d0100a1b2c3",
                          DriverConfig(video_mode="640x480_rgb8", frame_rate_hz=15.0))
-    assert isinstance(camera, dc1394.FireFly2Camera)
+    assert isinstance(camera, FireFly2Camera)
     assert camera.guid == 0x00B09D0100A1B2C3
     assert (camera.mode_id, camera.width, camera.height, camera.encoding) == (68, 640, 480, "rgb8")
     assert camera.frame_rate_hz == 15.0
@@ -166,7 +167,7 @@ def test_frames_are_copied_without_row_padding():
                  5, 6, 7, 8, 99, 99])
     frame, _keep = _fake_frame(raw, width=2, height=2, stride=6,
                                byte_order=dc1394.DC1394_BYTE_ORDER_UYVY)
-    copied = dc1394.FireFly2Camera()._copy(frame)
+    copied = FireFly2Camera()._copy(frame)
     assert copied.pixels.tolist() == [[[1, 2], [3, 4]], [[5, 6], [7, 8]]]
     assert (copied.camera_utime, copied.frame_id, copied.frames_behind) == \
         (1_700_000_000_123_456, 5, 2)
@@ -177,7 +178,7 @@ def test_yuyv_frames_are_reordered_to_uyvy():
     # Y0 U Y1 V = 10 20 30 40 becomes U Y0 V Y1 = 20 10 40 30
     frame, _keep = _fake_frame(bytes([10, 20, 30, 40]), width=2, height=1, stride=4,
                                byte_order=dc1394.DC1394_BYTE_ORDER_YUYV)
-    copied = dc1394.FireFly2Camera()._copy(frame)
+    copied = FireFly2Camera()._copy(frame)
     assert copied.pixels.reshape(-1).tolist() == [20, 10, 40, 30]
 
 
@@ -185,7 +186,7 @@ def test_a_frame_smaller_than_the_mode_is_refused():
     frame, _keep = _fake_frame(bytes(4), width=2, height=1, stride=2,
                                byte_order=dc1394.DC1394_BYTE_ORDER_UYVY)
     with pytest.raises(HardwareError, match="does not fit mode"):
-        dc1394.FireFly2Camera()._copy(frame)
+        FireFly2Camera()._copy(frame)
 
 
 @pytest.mark.parametrize("kwargs", [dict(video_mode="1024x768_mono8"), dict(frame_rate_hz=25.0),
@@ -193,7 +194,7 @@ def test_a_frame_smaller_than_the_mode_is_refused():
                          ids=["mode", "rate", "iso-speed"])
 def test_bad_firefly2_settings_are_refused(kwargs):
     with pytest.raises(ValueError):
-        dc1394.FireFly2Camera(**kwargs)
+        FireFly2Camera(**kwargs)
 
 
 def test_uyvy_frames_decode_through_the_learners_conversion():

@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware_driver.camera import ImageSequenceCamera
+from hardware_driver.camera_images import ImageSequenceCamera
 from hardware_driver.kicker import KickerRefused
 from lexlcm.bus.node import (
     ACTION,
