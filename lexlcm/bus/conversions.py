@@ -9,14 +9,25 @@ each field (PROTOCOL.md) is implemented once. Each pair has a round-trip test
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from lexlcm.errors import MessageError
-from lexlcm.msgs import camera_frame_t, label_answer_t, label_query_t, learner_status_t
+from lexlcm.msgs import (
+    camera_frame_t,
+    heartbeat_t,
+    label_answer_t,
+    label_query_t,
+    label_t,
+    learner_status_t,
+    step_result_t,
+    trial_event_t,
+)
 
 ENCODINGS = {"rgb8": 3, "uyvy": 2}
 PATHS = {"none": label_answer_t.PATH_NONE, "behavior": label_answer_t.PATH_BEHAVIOR,
@@ -49,21 +60,36 @@ def image_to_msg(rgb: np.ndarray, *, frame_seq: int, camera_utime: int = 0,
     return msg
 
 
-def image_from_msg(msg: camera_frame_t, *, channel: str = "CAMERA") -> np.ndarray:
-    """The RGB image in a ``camera_frame_t`` (rgb8 or uyvy), as (H, W, 3) uint8.
+def check_frame(msg: camera_frame_t, *, channel: str = "CAMERA") -> None:
+    """Refuse a frame whose encoding, sizes and data disagree.
+
+    A ``uyvy`` row holds whole pixel pairs (U Y0 V Y1), so its width must be even.
 
     Raises:
-        MessageError: sizes that do not fit the encoding (names the channel).
+        MessageError: names the channel, the frame and what disagrees.
     """
     bpp = ENCODINGS.get(msg.encoding)
     if bpp is None:
-        raise MessageError(f"{channel}: unknown encoding {msg.encoding!r} "
+        raise MessageError(f"{channel}: unknown encoding {cut(msg.encoding)} "
                            f"(known: {', '.join(ENCODINGS)})")
     if msg.width <= 0 or msg.height <= 0 or msg.stride < msg.width * bpp \
             or msg.size != msg.stride * msg.height or len(msg.data) != msg.size:
         raise MessageError(f"{channel}: frame {msg.frame_seq} has inconsistent sizes "
                            f"(width {msg.width}, height {msg.height}, stride {msg.stride}, "
                            f"size {msg.size}, {len(msg.data)} bytes of data)")
+    if msg.encoding == "uyvy" and msg.width % 2:
+        raise MessageError(f"{channel}: frame {msg.frame_seq}: uyvy needs an even width "
+                           f"(pixel pairs), got {msg.width}")
+
+
+def image_from_msg(msg: camera_frame_t, *, channel: str = "CAMERA") -> np.ndarray:
+    """The RGB image in a ``camera_frame_t`` (rgb8 or uyvy), as (H, W, 3) uint8.
+
+    Raises:
+        MessageError: sizes that do not fit the encoding (names the channel).
+    """
+    check_frame(msg, channel=channel)
+    bpp = ENCODINGS[msg.encoding]
     rows = np.frombuffer(msg.data, dtype=np.uint8).reshape(msg.height, msg.stride)
     pixels = rows[:, : msg.width * bpp]
     if msg.encoding == "rgb8":
@@ -211,3 +237,112 @@ def status_from_msg(msg: learner_status_t) -> dict[str, Any]:
             "trials_done": int(msg.trials_done), "labels_given": int(msg.labels_given),
             "last_label_seq": int(msg.last_label_seq), "last_trial_id": int(msg.last_trial_id),
             "phase": msg.phase, "state": msg.state}
+
+
+def label_from_msg(msg: label_t, *, channel: str = "LABEL") -> tuple[int, str, int]:
+    """``(seq, word, frame_seq)`` of a LABEL.
+
+    Raises:
+        MessageError: an empty (or blank) word; PROTOCOL.md: a word is never empty.
+    """
+    if not msg.word.strip():
+        raise MessageError(f"{channel}: label {msg.seq}: empty word {cut(msg.word)}")
+    return int(msg.seq), msg.word, int(msg.frame_seq)
+
+
+# ------------------------------------------------------------------ value checks
+#: Echoed values are cut to this many characters (a hostile string stays one short line).
+ECHO_CHARS = 40
+
+
+def cut(value: Any) -> str:
+    """``repr(value)`` cut to :data:`ECHO_CHARS` characters (for messages that echo input)."""
+    text = repr(value)
+    return text if len(text) <= ECHO_CHARS else text[: ECHO_CHARS - 3] + "..."
+
+
+def _finite(name: str, value: float) -> str | None:
+    return None if math.isfinite(value) else f"{name} is {value!r}, not a finite number"
+
+
+def _at_least(name: str, value: int, low: int = 0) -> str | None:
+    return None if value >= low else f"{name} is {value}, below {low}"
+
+
+def _one_of(name: str, value: int, allowed: set[int]) -> str | None:
+    return None if value in allowed else \
+        f"{name} is {value}, not one of {', '.join(map(str, sorted(allowed)))}"
+
+
+def _constants(msg_type: type, prefix: str) -> set[int]:
+    return {v for k, v in vars(msg_type).items() if k.startswith(prefix) and isinstance(v, int)}
+
+
+_STEP_STATUSES = _constants(step_result_t, "STATUS_")
+_REASONS = _constants(trial_event_t, "REASON_")
+_EVENTS = {trial_event_t.START, trial_event_t.END, trial_event_t.PRESENTED,
+           trial_event_t.RESET_DONE, trial_event_t.SHUTTING_DOWN, trial_event_t.REFUSED}
+
+
+def _step_problems(msg: step_result_t) -> list[str | None]:
+    return [_one_of("status", msg.status, _STEP_STATUSES), _finite("reward", msg.reward),
+            _finite("displacement_m", msg.displacement_m),
+            _at_least("kicks_in_trial", msg.kicks_in_trial),
+            _at_least("steps_in_trial", msg.steps_in_trial),
+            _one_of("done_reason", msg.done_reason, _REASONS)]
+
+
+def _trial_event_problems(msg: trial_event_t) -> list[str | None]:
+    return [_one_of("event", msg.event, _EVENTS), _one_of("reason", msg.reason, _REASONS),
+            _at_least("kicks", msg.kicks), _at_least("steps", msg.steps)]
+
+
+def _frame_problems(msg: camera_frame_t) -> list[str | None]:
+    try:
+        check_frame(msg, channel="frame")
+    except MessageError as e:
+        return [str(e).split(": ", 1)[1]]
+    return []
+
+
+def _query_problems(msg: label_query_t) -> list[str | None]:
+    frame = msg.frame
+    if frame.width == frame.height == frame.size == 0 and not frame.data:
+        return []  # names an image by digest
+    return _frame_problems(frame)
+
+
+def _label_problems(msg: label_t) -> list[str | None]:
+    return [None if msg.word.strip() else f"empty word {cut(msg.word)}"]
+
+
+def _answer_problems(msg: label_answer_t) -> list[str | None]:
+    return [_one_of("path", msg.path, set(PATH_NAMES))]
+
+
+def _heartbeat_problems(msg: heartbeat_t) -> list[str | None]:
+    period = msg.heartbeat_period_s
+    return [_finite("heartbeat_period_s", period), _at_least("heartbeat_period_s", period)
+            if math.isfinite(period) else None]
+
+
+#: Per message type, the values it may not carry (what decoding alone lets through).
+VALUE_CHECKS: dict[type, Callable[[Any], list[str | None]]] = {
+    step_result_t: _step_problems, trial_event_t: _trial_event_problems,
+    camera_frame_t: _frame_problems, label_query_t: _query_problems, label_t: _label_problems,
+    label_answer_t: _answer_problems, heartbeat_t: _heartbeat_problems,
+}
+
+
+def value_problem(msg: Any) -> str | None:
+    """What is wrong with a decoded message's values (None: nothing).
+
+    Non-finite numbers, negative counts, enums outside their constants, frames whose
+    encoding, sizes and data disagree, empty words. Nodes drop such a message and
+    count it as malformed, like undecodable bytes (:func:`lexlcm.bus.transport.decode_exact`).
+    """
+    check = VALUE_CHECKS.get(type(msg))
+    if check is None:
+        return None
+    problems = [p for p in check(msg) if p]
+    return "; ".join(problems) if problems else None

@@ -435,7 +435,7 @@ class Node:
             payload: Any = data
         else:
             try:
-                payload = decode_exact(sub.msg_type, data)
+                payload = decode_exact(sub.msg_type, data, check_values=True)
             except MessageDecodeError as e:
                 setattr(counters, e.failure.value, getattr(counters, e.failure.value) + 1)
                 self._log((channel, e.failure), logging.WARNING,

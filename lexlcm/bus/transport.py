@@ -150,7 +150,7 @@ def _known_fingerprints() -> dict[bytes, str]:
 
 
 def decode_exact(msg_type: type, data: bytes,
-                 *, other_types: Iterable[type] | None = None) -> Any:
+                 *, other_types: Iterable[type] | None = None, check_values: bool = False) -> Any:
     """Decode ``data`` as ``msg_type``, refusing anything but an exact, complete encoding.
 
     Args:
@@ -158,6 +158,10 @@ def decode_exact(msg_type: type, data: bytes,
         data: the payload as received.
         other_types: types whose fingerprint marks a *wrong type* rather than a
             decode error; default: every type of :mod:`lexlcm.msgs`.
+        check_values: also refuse values the encoding allows but the protocol does not
+            (:func:`lexlcm.bus.conversions.value_problem`: NaN, negative counts, enums
+            out of range, frames whose sizes disagree, empty words) as ``DECODE_ERROR``.
+            Nodes check; tools that show what was sent (spy, logs) do not.
 
     Returns:
         The decoded message.
@@ -166,7 +170,8 @@ def decode_exact(msg_type: type, data: bytes,
         MessageDecodeError: ``failure`` is ``WRONG_TYPE`` when the fingerprint is
             that of another known type, ``TRUNCATED`` when the payload ends early
             (including a cut-off fingerprint), ``DECODE_ERROR`` for anything else
-            (unknown fingerprint, bad lengths, trailing bytes).
+            (unknown fingerprint, bad lengths, trailing bytes, and with
+            ``check_values`` a value out of the protocol's range).
     """
     expected = fingerprint_of(msg_type)
     head = bytes(data[:FINGERPRINT_BYTES])
@@ -200,4 +205,11 @@ def decode_exact(msg_type: type, data: bytes,
         raise MessageDecodeError(DecodeFailure.DECODE_ERROR,
                                  f"{msg_type.__name__}: {reader.remaining} trailing bytes "
                                  f"after {reader.pos} ({len(data)} bytes)")
+    if check_values:
+        from lexlcm.bus.conversions import value_problem  # conversions imports the types
+
+        problem = value_problem(msg)
+        if problem:
+            raise MessageDecodeError(DecodeFailure.DECODE_ERROR,
+                                     f"{msg_type.__name__}: {problem}")
     return msg

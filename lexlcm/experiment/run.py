@@ -384,4 +384,8 @@ def main(args) -> int:
         summary = run_once(config, out, **kwargs)
     print(_one_line(summary))
     print(f"results: {out}")
-    return 0
+    # The run finished, but its result is not to be trusted as is (a label not learnt
+    # as given, a checkpoint not written): say each, and exit 1.
+    for error in summary.get("errors", []):
+        print(f"lexlcm run: error: {error}", file=sys.stderr)
+    return 1 if summary.get("errors") else 0

@@ -398,6 +398,7 @@ class Caregiver:
         shown = self.ask_world(control)
         self.label_seq += 1
         seq = self.label_seq
+        given_before = self.status["labels_given"] if self.status else None
         label = label_t()
         label.seq = seq
         label.word = self.words[name]
@@ -408,7 +409,7 @@ class Caregiver:
             self.node.publish(LABEL, label)
             try:
                 self.wait_for(lambda: self.status is not None
-                              and self.status["last_label_seq"] >= seq,
+                              and self.status["last_label_seq"] == seq,
                               self.request_timeout_s, f"the learner to take label {seq}")
                 break
             except TransportError:
@@ -430,8 +431,40 @@ class Caregiver:
         s = self.status
         event = {"event": "label", "count": k + 1, "object": name, "word": label.word,
                  "labels": s["labels"], "hebbian": s["hebbian"], "n_modules": s["n_modules"]}
+        problem = self.label_problem(label, given_before, s)
+        if problem:
+            log.error("%s", problem)
+            event["error"] = problem
         self.record(event)
         return event
+
+    @staticmethod
+    def label_problem(label: label_t, given_before: int | None,
+                      status: dict[str, Any]) -> str | None:
+        """Whether the learner's status shows the label learnt as given (None: it does).
+
+        The learner must hold the word and have learnt exactly one label since the
+        status before it was given; anything else means another publisher taught
+        it too (a forged LABEL, docs/security.md) or the frame showed no object.
+        """
+        if label.word not in status["labels"]:
+            return (f"label {label.seq} {conv.cut(label.word)} was not learnt (the learner's "
+                    f"words: {conv.cut(status['labels'])})")
+        if given_before is not None and status["labels_given"] != given_before + 1:
+            return (f"label {label.seq} {conv.cut(label.word)}: the learner counts "
+                    f"{status['labels_given'] - given_before} labels learnt for it, not 1 "
+                    "(another publisher on LABEL?)")
+        return None
+
+    def learner_errors(self) -> list[str]:
+        """Errors the learner counts in its last heartbeat (checkpoints not written)."""
+        peer = self.monitor.peers().get("learner")
+        if peer is None:
+            return []
+        counters = dict(zip(peer.heartbeat.counter_names, peer.heartbeat.counter_values))
+        failed = int(counters.get("learner:checkpoint_errors", 0))
+        return [f"the learner could not write {failed} checkpoint(s) (learner.log)"] \
+            if failed else []
 
     def evaluate(self, images: dict[str, np.ndarray], phase3_trials: int) -> dict[str, Any]:
         """Ask the learner to name every test image; score against the true words."""
@@ -524,6 +557,10 @@ class Caregiver:
                             training_objects=exp["training_objects"], labels=self.words,
                             first_block={n: exp["phase1_blocks"][0] if exp["phase1_blocks"] else 0
                                          for n in exp["training_objects"]})
+        errors = [e.get("error") for e in read_events(self.events_path) if e.get("error")]
+        errors += self.learner_errors()
+        if errors:
+            summary["errors"] = errors
         summary["caregiver_seconds"] = round(time.monotonic() - t0, 3)
         (self.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
         self.say("done")

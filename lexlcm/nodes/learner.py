@@ -8,7 +8,10 @@ Subscribes, converts (:mod:`lexlcm.bus.conversions`), calls the core, publishes:
   result says the trial is done, ``end_trial``, a checkpoint, and a LEARNER_STATUS
   naming the trial.
 * LABEL -> ``teach_label`` on the frame the label names; LEARNER_STATUS with
-  ``last_label_seq``. A label seq already learned is not learned again.
+  ``last_label_seq`` (the label just learnt, or the repeat just refused). A label is
+  learnt once per seq among the last :data:`LABEL_SEQ_WINDOW` learnt (in the
+  checkpoint), in whatever order seqs come: a forged label of seq 2^63-1 is learnt
+  as one (wrong) word and shuts nothing (docs/security.md).
 * LABEL_QUERY -> ``answer`` -> LABEL_ANSWER (idempotent by query id).
 
 The world and the hardware driver look the same from here (PROTOCOL.md): frames are
@@ -86,6 +89,8 @@ ABANDONED_MEMORY = 64
 #: How many queried images' percepts are kept by digest (the evaluation's 400 test images
 #: are asked about at every evaluation: they are perceived once). Least recently used go.
 PERCEPT_MEMORY = 2048
+#: How many learnt label seqs are remembered (a LABEL whose seq is among them is a repeat).
+LABEL_SEQ_WINDOW = 1024
 STATUS_NAMES = {step_result_t.STATUS_NO_TRIAL: "no trial running",
                 step_result_t.STATUS_WRONG_TRIAL: "another trial is running",
                 step_result_t.STATUS_BAD_ACTION: "bad action"}
@@ -149,6 +154,8 @@ class LearnerNode:
         meta = self.learner.meta
         meta.setdefault("last_trial_id", -1)
         meta.setdefault("last_label_seq", -1)
+        meta.setdefault("label_seqs", [] if meta["last_label_seq"] < 0
+                        else [meta["last_label_seq"]])
         self.frames: collections.OrderedDict[int, camera_frame_t] = collections.OrderedDict()
         self.pending_start: trial_event_t | None = None
         self.pending_start_since = 0.0
@@ -274,9 +281,12 @@ class LearnerNode:
             log.info("state: %s", state)
             self.publish_status()
 
-    def publish_status(self, phase: str = "") -> None:
+    def publish_status(self, phase: str = "", label_seq: int | None = None) -> None:
+        """LEARNER_STATUS; ``label_seq``: the label it answers for (default: the last learnt)."""
+        if label_seq is None:
+            label_seq = self.learner.meta["last_label_seq"]
         msg = conv.status_to_msg(self.learner.status(), seq=self.status_seq,
-                                 last_label_seq=self.learner.meta["last_label_seq"],
+                                 last_label_seq=label_seq,
                                  last_trial_id=self.learner.meta["last_trial_id"],
                                  phase=phase, state=self.node.state)
         self.status_seq += 1
@@ -395,7 +405,9 @@ class LearnerNode:
     def teach(self, msg: label_t, rgb) -> None:
         if not self.learner.teach_label(msg.word, rgb):
             self.counters["labels_without_object"] += 1
-        self.learner.meta["last_label_seq"] = int(msg.seq)
+        meta = self.learner.meta
+        meta["last_label_seq"] = int(msg.seq)
+        meta["label_seqs"] = [*meta["label_seqs"], int(msg.seq)][-LABEL_SEQ_WINDOW:]
         self.checkpoint()
         self.node.state = faults.STATE_IDLE
         self.publish_status("labels")
@@ -403,10 +415,11 @@ class LearnerNode:
     def _work_on_labels(self) -> None:
         while self.labels and not self.node.stop_requested:
             msg = self.labels[0]
-            if msg.seq <= self.learner.meta["last_label_seq"]:
+            if msg.seq in self.learner.meta["label_seqs"]:
+                # learnt already: say so (the caregiver may have missed the status)
                 self.labels.popleft()
                 self.label_since = None
-                self.publish_status()
+                self.publish_status(label_seq=int(msg.seq))
                 continue
             rgb = self.image(msg.frame_seq)
             now = self.node.clock()
