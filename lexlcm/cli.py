@@ -45,7 +45,11 @@ def _add_run(p: argparse.ArgumentParser) -> None:
                    help="continue the run in DIR from its last checkpoint")
     p.add_argument("--restart-dead", action="store_true",
                    help="restart a child process that dies instead of stopping the run")
-    p.add_argument("--record", action="store_true", help="record the run as an LCM log in OUT")
+    p.add_argument("--record", action="store_true",
+                   help="record the run as an LCM log in OUT (without the evaluation's "
+                        "pixel-carrying label queries; see --record-all)")
+    p.add_argument("--record-all", action="store_true",
+                   help="record the run with every message, the evaluation images included")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -110,8 +114,23 @@ def _add_driver(p: argparse.ArgumentParser) -> None:
                         "driver.kicker_port")
 
 
+def _prefix_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--prefix", default=None, metavar="P",
+                   help="run prefix of the channels, e.g. lexlcm8652/ (default: detected when "
+                        "exactly one run is on the bus or in the log)")
+
+
 def _add_spy(p: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL or udpm ttl=0)")
+    _prefix_arg(p)
+    p.add_argument("--channels", default=None, metavar="REGEX",
+                   help="only channels matching this regular expression (whole name, or the "
+                        "name after a run prefix)")
+    p.add_argument("--nodes", action="store_true",
+                   help="list the processes from their heartbeats: role, pid, state, uptime, "
+                        "counters")
+    p.add_argument("--window", type=float, default=None, metavar="S",
+                   help="seconds of traffic the rates are measured over (default 5)")
     p.add_argument("--log", default=None, metavar="FILE", help="read an LCM log file instead of the bus")
     p.add_argument("--json", action="store_true", help="print JSON lines instead of a table")
     p.add_argument("--echo", default=None, metavar="CHANNEL", help="print decoded messages of CHANNEL")
@@ -126,13 +145,52 @@ def _add_record(p: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=None, help="LCM URL")
     p.add_argument("--channels", default=".*", help="regular expression of channels to record")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--max-size", type=int, default=None, metavar="BYTES",
+                   help="leave out messages larger than BYTES (on --max-size-channels)")
+    p.add_argument("--max-size-channels", default=".*", metavar="REGEX",
+                   help="channels --max-size applies to (default: all)")
 
 
 def _add_replay(p: argparse.ArgumentParser) -> None:
     p.add_argument("log", metavar="FILE", help="LCM log file to play")
     p.add_argument("--url", default=None, help="LCM URL to publish on")
     p.add_argument("--speed", type=float, default=1.0, help="playback speed; 0 = as fast as possible")
-    p.add_argument("--channels", default=".*", help="regular expression of channels to play")
+    p.add_argument("--channels", default=".*",
+                   help="regular expression of channels to play (under the log's run prefix "
+                        "when the log holds one run)")
+    _prefix_arg(p)
+
+
+def _add_log(p: argparse.ArgumentParser) -> None:
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    info = actions.add_parser("info", help="start, end, duration; per channel type, count, "
+                              "mean rate, bytes (like 'ros2 bag info')")
+    info.add_argument("file", metavar="FILE", help="LCM log file")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    frames = actions.add_parser("frames", help="write the camera or label-query frames of a "
+                                "log (or of the live bus) as PNG files")
+    frames.add_argument("file", metavar="FILE", nargs="?", default=None,
+                        help="LCM log file (default: the live bus, with -n)")
+    frames.add_argument("--channel", default="CAMERA", metavar="C",
+                        help="channel of camera_frame_t or label_query_t messages "
+                             "(default CAMERA)")
+    frames.add_argument("--out", required=True, metavar="DIR", help="directory for the PNGs")
+    frames.add_argument("-n", type=int, default=None,
+                        help="stop after N frames (required on the live bus)")
+    frames.add_argument("--url", default=None, help="LCM URL (live bus)")
+    _prefix_arg(frames)
+
+
+def _add_pub(p: argparse.ArgumentParser) -> None:
+    p.add_argument("channel", metavar="CHANNEL", help="channel to publish on (after --prefix)")
+    p.add_argument("type", metavar="TYPE", help="message type, e.g. world_control_t")
+    p.add_argument("fields", metavar="YAML", nargs="?", default="{}",
+                   help="the fields as a YAML mapping, e.g. '{command: 5}' (unset fields are "
+                        "zero or empty; utime is now; array lengths follow the arrays)")
+    p.add_argument("--url", default=None, help="LCM URL")
+    p.add_argument("--prefix", default="", metavar="P", help="prepended to CHANNEL")
+    p.add_argument("-n", type=int, default=1, help="publish N times (default 1)")
+    p.add_argument("--rate", type=float, default=1.0, help="messages per second with -n > 1")
 
 
 def _add_plot(p: argparse.ArgumentParser) -> None:
@@ -217,6 +275,9 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
                _add_record),
     "replay": ("lexlcm.tools.logtools:replay_main", "play an LCM log back onto the bus",
                _add_replay),
+    "log": ("lexlcm.tools.loginfo:main", "summarise an LCM log (info) or write its camera "
+            "frames as PNG (frames)", _add_log),
+    "pub": ("lexlcm.tools.pub:main", "publish one typed message given as YAML", _add_pub),
     "plot": ("lexlcm.experiment.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
     "report": ("lexlcm.experiment.report:main", "the criteria and success of many runs, per "
                "config and object set, as Markdown, JSON and a plot", _add_report),
@@ -263,6 +324,12 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"lexlcm {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout went away (`lexlcm spy --echo CAMERA | head -3`): stop
+        # quietly. stdout goes to /dev/null so that the flush at exit cannot fail again.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -171,9 +171,18 @@ def security_notes(config: Config) -> list[str]:
     return notes
 
 
+#: With ``--record``, LABEL_QUERY messages larger than this (those that carry a test
+#: image's pixels, about 230 kB each) stay out of the log unless ``--record-all``.
+RECORD_MAX_QUERY_BYTES = 65_536
+
+
 def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
-             progress: bool, resume: bool = False) -> dict[str, Any]:
-    """Run the experiment once; return its summary (also in ``out/summary.json``)."""
+             progress: bool, resume: bool = False, record_all: bool = False) -> dict[str, Any]:
+    """Run the experiment once; return its summary (also in ``out/summary.json``).
+
+    ``record`` writes ``run.lcmlog`` without the pixel-carrying label queries,
+    ``record_all`` with every message.
+    """
     t0 = time.monotonic()
     if resume:
         check_resumable(out / "learner")
@@ -200,9 +209,14 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         Child("caregiver", caregiver_argv, out / "caregiver.log"),
     ]
     recorder = None
-    if record or config.data["run"]["record_log"]:
-        recorder = Child("recorder", [*exe, "record", str(out / "run.lcmlog"), "--channels",
-                                      f"{config.data['lcm']['prefix']}.*"], out / "recorder.log")
+    if record or record_all or config.data["run"]["record_log"]:
+        prefix = config.data["lcm"]["prefix"]
+        record_argv = [*exe, "record", str(out / "run.lcmlog"), "--channels",
+                       f"{re.escape(prefix)}.*"]
+        if not record_all:
+            record_argv += ["--max-size", str(RECORD_MAX_QUERY_BYTES), "--max-size-channels",
+                            f"{re.escape(prefix)}LABEL_QUERY"]
+        recorder = Child("recorder", record_argv, out / "recorder.log")
     env = dict(os.environ)
     if config.data["lcm"]["url"]:
         env["LCM_DEFAULT_URL"] = config.data["lcm"]["url"]
@@ -364,6 +378,11 @@ def main(args) -> int:
     config = load_from_args(args)
     kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
                   record=bool(args.record), progress=not args.quiet)
+    if getattr(args, "record_all", False):
+        if args.seeds:
+            raise ConfigError("--record-all records one run; with --seeds use --record",
+                              key_path="--record-all")
+        kwargs["record_all"] = True
     if args.seeds:
         from lexlcm.experiment.sweep import config_name, run_seeds
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -38,6 +39,11 @@ from lexlcm.errors import ConfigError, TransportError
 MAX_SLEEP_S = 0.05
 #: Longest wait inside one spin while recording, seconds.
 RECORD_POLL_S = 0.05
+#: Every event of an LCM log starts with this word (big-endian), then the event
+#: number (int64), the timestamp (int64, us), the channel's and the data's lengths
+#: (int32 each), the channel name and the data.
+LOG_SYNC_WORD = 0xEDA1DA01
+_EVENT_HEADER = struct.Struct(">IqqII")
 
 
 def _compile_channels(pattern: str, option: str = "--channels") -> re.Pattern[str]:
@@ -57,6 +63,7 @@ class LogStats:
         events: events written (record) or delivered (replay).
         bytes: their payload bytes.
         skipped: events of the log that the channel filter left out (replay).
+        omitted: messages left out for their size (record with ``max_size``).
         channels: events per channel.
         first_utime, last_utime: timestamps of the first and last event moved (0 if none).
         wall_s: wall-clock seconds the operation took.
@@ -66,6 +73,7 @@ class LogStats:
     events: int = 0
     bytes: int = 0
     skipped: int = 0
+    omitted: int = 0
     channels: dict[str, int] = field(default_factory=dict)
     first_utime: int = 0
     last_utime: int = 0
@@ -88,6 +96,77 @@ class LogStats:
 
 # ---------------------------------------------------------------------- reading
 
+@dataclass(frozen=True)
+class LogEntry:
+    """The header of one event of a log (what :func:`scan_log` reads without the data).
+
+    Attributes:
+        utime: the event's timestamp, microseconds.
+        channel: its channel.
+        size: its payload's length in bytes.
+        offset: byte offset of the payload in the file.
+    """
+
+    utime: int
+    channel: str
+    size: int
+    offset: int
+
+
+def check_is_log(path: str | os.PathLike[str]) -> None:
+    """Raise :class:`TransportError` unless ``path`` is readable and empty or starts like an LCM log.
+
+    ``lcm.EventLog`` reads a file of another kind as a log with no events; this
+    check makes ``spy --log README.md`` an error instead of an empty table.
+    """
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as e:
+        raise TransportError(f"cannot read LCM log {path!r}: {e.strerror or e}") from e
+    if head and (len(head) < 4 or struct.unpack(">I", head)[0] != LOG_SYNC_WORD):
+        raise TransportError(f"{path}: not an LCM log (no LCM event header at byte 0)")
+
+
+def scan_log(path: str | os.PathLike[str]) -> Iterator[LogEntry]:
+    """Yield the event headers of a log, skipping over the payloads (fast on a large log).
+
+    LCM's self-test channel is left out. A log cut short (a recorder killed
+    mid-write) ends at its last complete event.
+
+    Raises:
+        TransportError: the file cannot be read or is not an LCM log.
+    """
+    path = os.fspath(path)
+    check_is_log(path)
+    with open(path, "rb") as f:
+        size = os.fstat(f.fileno()).st_size
+        while True:
+            header = f.read(_EVENT_HEADER.size)
+            if len(header) < _EVENT_HEADER.size:
+                return
+            sync, _, utime, channel_len, data_len = _EVENT_HEADER.unpack(header)
+            if sync != LOG_SYNC_WORD:
+                raise TransportError(f"{path}: broken LCM log (no event header at byte "
+                                     f"{f.tell() - _EVENT_HEADER.size})")
+            channel = f.read(channel_len).decode("utf-8", "replace")
+            offset = f.tell()
+            if offset + data_len > size:
+                return
+            f.seek(data_len, os.SEEK_CUR)
+            if channel != SELF_TEST_CHANNEL:
+                yield LogEntry(utime, channel, data_len, offset)
+
+
+def log_channels(path: str | os.PathLike[str]) -> dict[str, int]:
+    """Event count per channel of a log (headers only, see :func:`scan_log`)."""
+    counts: dict[str, int] = {}
+    for entry in scan_log(path):
+        counts[entry.channel] = counts.get(entry.channel, 0) + 1
+    return counts
+
+
 def iter_log(path: str | os.PathLike[str], channels: str = ".*") -> Iterator[Any]:
     """Yield the ``lcm.Event`` s of a log (``.timestamp``, ``.channel``, ``.data``) in file order.
 
@@ -104,6 +183,7 @@ def iter_log(path: str | os.PathLike[str], channels: str = ".*") -> Iterator[Any
     import lcm
 
     wanted = _compile_channels(channels)
+    check_is_log(path)
     try:
         log = lcm.EventLog(os.fspath(path), "r")
     except (OSError, ValueError) as e:
@@ -241,6 +321,7 @@ def replay(log_path: str | os.PathLike[str], *, url: str | None = None, speed: f
 
 def record(path: str | os.PathLike[str], *, url: str | None = None, channels: str = ".*",
            duration_s: float | None = None, overwrite: bool = False, lc: Any = None,
+           max_size: int | None = None, max_size_channels: str = ".*",
            install_signal_handlers: bool = False, stop: Callable[[], bool] = lambda: False,
            on_ready: Callable[[Any], None] | None = None,
            clock: Callable[[], float] = time.monotonic) -> LogStats:
@@ -257,6 +338,9 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
         duration_s: stop after this many seconds; ``None``: until stopped.
         overwrite: replace an existing file instead of refusing.
         lc: an open ``lcm.LCM`` to listen on instead of opening ``url``.
+        max_size: messages larger than this many bytes on the channels matching
+            ``max_size_channels`` are left out (counted in ``omitted``); ``None``: none.
+        max_size_channels: regex of the channels ``max_size`` applies to.
         install_signal_handlers: make SIGINT/SIGTERM stop the recording (main thread only).
         stop: polled between spins.
         on_ready: called with the recording node once it is subscribed.
@@ -275,6 +359,9 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
 
     path = os.fspath(path)
     _compile_channels(channels)
+    size_limited = _compile_channels(max_size_channels, "--max-size-channels")
+    if max_size is not None and max_size < 0:
+        raise ConfigError(f"expected a size >= 0 bytes, got {max_size}", key_path="--max-size")
     if duration_s is not None and duration_s <= 0:
         raise ConfigError(f"expected a duration > 0 s, got {duration_s}", key_path="--duration")
     if os.path.exists(path) and not overwrite:
@@ -289,6 +376,9 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
 
     def on_payload(channel: str, data: bytes) -> None:
         if write_error:
+            return
+        if max_size is not None and len(data) > max_size and size_limited.fullmatch(channel):
+            stats.omitted += 1
             return
         utime = time.time_ns() // 1000
         try:
@@ -341,8 +431,12 @@ def record_main(args: Any) -> int:
               f"(Ctrl-C to stop)", file=sys.stderr, flush=True)
 
     stats = record(args.output, url=url, channels=args.channels, duration_s=args.duration,
+                   max_size=getattr(args, "max_size", None),
+                   max_size_channels=getattr(args, "max_size_channels", ".*"),
                    install_signal_handlers=True, on_ready=ready)
-    print(f"lexlcm record: wrote {stats.summary()} to {args.output}", file=sys.stderr)
+    omitted = f" ({stats.omitted} larger than {args.max_size} bytes left out)" \
+        if stats.omitted else ""
+    print(f"lexlcm record: wrote {stats.summary()} to {args.output}{omitted}", file=sys.stderr)
     return 0
 
 
@@ -353,7 +447,17 @@ def replay_main(args: Any) -> int:
     if args.speed < 0:
         raise ConfigError(f"expected a speed >= 0 (0 = as fast as possible), got {args.speed}",
                           key_path="--speed")
-    _compile_channels(args.channels)
+    from lexlcm.tools.channels import resolve_pattern, suggestion
+
+    in_log = log_channels(args.log)
+    wanted, prefix = resolve_pattern(args.channels, in_log, getattr(args, "prefix", None))
+    if in_log and not any(wanted.fullmatch(c) for c in in_log):
+        raise ConfigError(f"no channel of {args.log} matches {prefix}{args.channels}"
+                          f"{suggestion(args.channels, in_log)} (channels: "
+                          f"{', '.join(sorted(in_log))})", key_path="--channels")
+    if prefix and args.channels != ".*":
+        print(f"lexlcm replay: channels {args.channels!r} under the log's run prefix "
+              f"{prefix!r}", file=sys.stderr)
     url = resolve_url(args.url)
     stopping: list[int] = []
 
@@ -367,7 +471,7 @@ def replay_main(args: Any) -> int:
         speed_text = "as fast as possible" if args.speed == 0 else f"at speed {args.speed:g}"
         print(f"lexlcm replay: playing {args.log} onto {url} {speed_text}", file=sys.stderr,
               flush=True)
-        stats = replay(args.log, url=url, speed=args.speed, channels=args.channels,
+        stats = replay(args.log, url=url, speed=args.speed, channels=wanted.pattern,
                        stop=lambda: bool(stopping))
     finally:
         for s, handler in previous.items():

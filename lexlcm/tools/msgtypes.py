@@ -231,3 +231,45 @@ def field_lines(msg: Any) -> dict[str, str]:
     :func:`bytes_summary`.
     """
     return dict(_walk_struct("", msg))
+
+
+# ---------------------------------------------------------------------- names of values
+
+#: Integer fields that hold one of a type's constants: (type, field) -> (the type
+#: declaring the constants, their names). Echo prints the name with the value.
+ENUM_FIELDS: dict[tuple[str, str], tuple[str, tuple[str, ...]]] = {
+    ("action_t", "action"): ("action_t", ("KICK", "CIRCLE_CW", "CIRCLE_CCW")),
+    ("step_result_t", "action"): ("action_t", ("KICK", "CIRCLE_CW", "CIRCLE_CCW")),
+    ("step_result_t", "status"): ("step_result_t", ("STATUS_OK", "STATUS_NO_TRIAL",
+                                                    "STATUS_WRONG_TRIAL", "STATUS_BAD_ACTION")),
+    ("step_result_t", "done_reason"): ("trial_event_t", (
+        "REASON_NONE", "REASON_KICKS_DONE", "REASON_OBJECT_LOST", "REASON_STEP_LIMIT",
+        "REASON_ABORTED")),
+    ("trial_event_t", "event"): ("trial_event_t", ("START", "END", "PRESENTED", "RESET_DONE",
+                                                   "SHUTTING_DOWN", "REFUSED")),
+    ("trial_event_t", "reason"): ("trial_event_t", (
+        "REASON_NONE", "REASON_KICKS_DONE", "REASON_OBJECT_LOST", "REASON_STEP_LIMIT",
+        "REASON_ABORTED")),
+    ("world_control_t", "command"): ("world_control_t", ("START_TRIAL", "END_TRIAL", "PRESENT",
+                                                         "RESET", "SHUTDOWN")),
+    ("label_answer_t", "path"): ("label_answer_t", ("PATH_NONE", "PATH_BEHAVIOR", "PATH_LABEL")),
+}
+#: Parallel arrays that are one list of ``name: value`` pairs: type -> (names
+#: field, values field, what the pairs are called).
+PAIRED_ARRAYS: dict[str, tuple[str, str, str]] = {
+    "heartbeat_t": ("counter_names", "counter_values", "counters"),
+}
+
+
+def enum_name(type_name: str, field: str, value: int) -> str | None:
+    """The name of the constant ``value`` of an enum field (:data:`ENUM_FIELDS`), or ``None``."""
+    entry = ENUM_FIELDS.get((type_name, field))
+    if entry is None:
+        return None
+    owner, names = entry
+    owner_type = next((info.msg_type for info in type_registry().values() if info.name == owner),
+                      None)
+    for name in names:
+        if getattr(owner_type, name, None) == value:
+            return name
+    return None

@@ -42,10 +42,13 @@ from lexlcm.bus.transport import (
     decode_exact,
     resolve_url,
 )
-from lexlcm.errors import ConfigError
-from lexlcm.tools.logtools import iter_log
+from lexlcm.errors import ConfigError, LexlcmError
+from lexlcm.tools.channels import resolve_channel, split_prefix, suggestion
+from lexlcm.tools.logtools import iter_log, log_channels
 from lexlcm.tools.msgtypes import (
+    PAIRED_ARRAYS,
     TypeInfo,
+    enum_name,
     fields_of,
     lookup,
     nested_type,
@@ -129,16 +132,24 @@ class ChannelStats:
                 self.seq_resets += 1
         self._seq_last[stream] = seq
 
-    def window_figures(self) -> tuple[float | None, float | None, float | None]:
-        """``(rate_hz, jitter_ms, bandwidth_Bps)`` over the window; ``None`` below two arrivals.
+    def window_figures(self, now: float | None = None
+                       ) -> tuple[float | None, float | None, float | None]:
+        """``(rate_hz, jitter_ms, bandwidth_Bps)`` over the window, up to ``now``.
 
-        The rate is the number of intervals over their total length, the jitter
-        the standard deviation of the intervals, the bandwidth the bytes that
-        arrived after the first payload of the window over the same length.
+        The rate is the number of intervals between the window's arrivals over
+        their total length plus the silence since the last arrival beyond one
+        mean interval: while a channel keeps its pace the silence adds nothing,
+        when it stops the rate falls, and once the window holds fewer than two
+        arrivals it is 0. The jitter is the standard deviation of the
+        intervals, the bandwidth the bytes that arrived after the first payload
+        of the window over the same length. A channel that ever carried only
+        one payload has no rate (``None``).
         """
         n = len(self.window)
         if n < 2:
-            return None, None, None
+            if self.count < 2:
+                return None, None, None
+            return 0.0, None, 0.0
         times = [t for t, _ in self.window]
         span = times[-1] - times[0]
         if span <= 0:
@@ -147,6 +158,8 @@ class ChannelStats:
         mean = span / len(intervals)
         var = sum((d - mean) ** 2 for d in intervals) / len(intervals)
         received = sum(size for _, size in self.window) - self.window[0][1]
+        if now is not None:
+            span += max(0.0, now - times[-1] - mean)
         return len(intervals) / span, math.sqrt(var) * 1e3, received / span
 
 
@@ -165,15 +178,19 @@ class Spy:
     Args:
         window_s: length of the rate/jitter/bandwidth window, seconds.
         check: check the decoding of payloads of known types (``decode_errors``).
+        bounded: bound the backlog of payloads waiting for their check (live: the
+            handler must never wait); a log is read with ``bounded=False`` and
+            its backlog worked off in batches, so that every payload is checked.
         clock: used only to bound the time spent in :meth:`check_pending`.
     """
 
-    def __init__(self, *, window_s: float = WINDOW_S, check: bool = True,
+    def __init__(self, *, window_s: float = WINDOW_S, check: bool = True, bounded: bool = True,
                  clock: Callable[[], float] = time.monotonic):
         if window_s <= 0:
             raise ValueError(f"window_s must be > 0, got {window_s}")
         self.window_s = window_s
         self.check = check
+        self.bounded = bounded
         self.clock = clock
         self.channels: dict[str, ChannelStats] = {}
         self.registry = type_registry()
@@ -212,8 +229,8 @@ class Spy:
                     else (fingerprint, info.read_stream_key(data))
                 stats.note_seq(stream, seq)
         if self.check:
-            if len(self._pending) >= MAX_PENDING_MESSAGES or \
-                    self._pending_bytes + size > MAX_PENDING_BYTES:
+            if self.bounded and (len(self._pending) >= MAX_PENDING_MESSAGES
+                                 or self._pending_bytes + size > MAX_PENDING_BYTES):
                 stats.unchecked += 1
             else:
                 self._pending.append((stats, info, data))
@@ -223,6 +240,11 @@ class Spy:
     def pending(self) -> int:
         """Payloads waiting for their decode check."""
         return len(self._pending)
+
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes of the payloads waiting for their decode check."""
+        return self._pending_bytes
 
     def check_pending(self, budget_s: float | None = CHECK_BUDGET_S) -> int:
         """Check the decoding of waiting payloads for at most ``budget_s`` (``None``: all).
@@ -261,7 +283,7 @@ class Spy:
             stats = self.channels[channel]
             while stats.window and stats.window[0][0] < cutoff:
                 stats.window.popleft()
-            rate, jitter, bandwidth = stats.window_figures()
+            rate, jitter, bandwidth = stats.window_figures(now)
             types = _type_counts(stats, self.registry)
             main_fp = max(stats.by_fingerprint, key=stats.by_fingerprint.__getitem__)
             main_info = self.registry.get(main_fp)
@@ -315,25 +337,51 @@ def _opt(value: float | None, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
 
-def render_table(records: list[dict[str, Any]], *, title: str) -> list[str]:
-    """The channel table as lines of text (no ANSI codes)."""
+#: Columns the table leaves out, in this order, until it fits the width it is given.
+DROPPABLE_COLUMNS = ("SIZE mean", "JITTER ms", "SIZE max", "BANDWIDTH", "TYPE")
+
+
+def render_table(records: list[dict[str, Any]], *, title: str,
+                 width: int | None = None) -> list[str]:
+    """The channel table as lines of text (no ANSI codes).
+
+    When every channel belongs to one run prefix (``lexlcm8652/``) the rows
+    name channels without it and the title says it. With ``width``, the
+    columns of :data:`DROPPABLE_COLUMNS` are left out, in order, until the
+    rows fit; AGE, GAPS and ERRORS stay.
+    """
+    from lexlcm.tools.channels import auto_prefix
+
     headers = ["CHANNEL", "TYPE", "COUNT", "RATE Hz", "JITTER ms", "BANDWIDTH", "SIZE mean",
                "SIZE max", "AGE s", "GAPS", "ERRORS"]
+    prefix = auto_prefix(r["channel"] for r in records) or ""
+    if prefix:
+        title += f"  prefix {prefix}"
     rows = []
     for r in records:
         type_text = r["type"] if len(r["types"]) == 1 else f"{r['type']}+{len(r['types']) - 1}"
-        rows.append([r["channel"], type_text, str(r["count"]), _opt(r["rate_hz"], ".2f"),
+        channel = r["channel"][len(prefix):] if r["channel"].startswith(prefix) else r["channel"]
+        rows.append([channel, type_text, str(r["count"]), _opt(r["rate_hz"], ".2f"),
                      _opt(r["jitter_ms"], ".1f"), _human_bytes(r["bandwidth_Bps"], "B/s"),
                      _human_bytes(r["size_mean"]), _human_bytes(r["size_max"]),
                      f"{r['age_s']:.2f}", str(r["seq_gaps"]),
                      str(r["decode_errors"]) + ("?" if r["unchecked"] else "")])
-    widths = [max(len(h), *(len(row[i]) for row in rows)) if rows else len(h)
-              for i, h in enumerate(headers)]
+    def fitted(columns: list[int]) -> list[int]:
+        return [max(len(headers[i]), *(len(row[i]) for row in rows)) if rows
+                else len(headers[i]) for i in columns]
+
+    shown = list(range(len(headers)))
+    if width is not None:
+        for name in DROPPABLE_COLUMNS:
+            if sum(fitted(shown)) + 2 * (len(shown) - 1) <= width:
+                break
+            shown.remove(headers.index(name))
+    widths = fitted(shown)
     left = {0, 1}
 
     def line(cells: list[str]) -> str:
-        return "  ".join(c.ljust(w) if i in left else c.rjust(w)
-                         for i, (c, w) in enumerate(zip(cells, widths))).rstrip()
+        return "  ".join(cells[i].ljust(w) if i in left else cells[i].rjust(w)
+                         for i, w in zip(shown, widths)).rstrip()
 
     total = sum(r["count"] for r in records)
     out = [title + f"  {len(records)} channels, {total} messages", line(headers)]
@@ -452,11 +500,28 @@ def _text_value(value: Any, owner: Any, field: str) -> str | None:
 
 
 def format_message_text(msg: Any, indent: str = "") -> list[str]:
-    """A decoded message as ``field: value`` lines, nested structs indented under their field."""
+    """A decoded message as ``field: value`` lines, nested structs indented under their field.
+
+    Enum fields print the constant's name with the value (``status: STATUS_OK (0)``),
+    parallel name and value arrays print as one list of pairs (a heartbeat's
+    ``counters:``, then ``CAMERA:received: 120`` lines).
+    """
     lines = []
+    type_name = type(msg).__name__
+    paired = PAIRED_ARRAYS.get(type_name)
     for field in fields_of(type(msg)):
         value = getattr(msg, field.name)
+        if paired is not None and field.name in paired[:2]:
+            if field.name == paired[0]:
+                names, values = getattr(msg, paired[0]), getattr(msg, paired[1])
+                lines.append(f"{indent}{paired[2]}: ({len(names)} items)")
+                lines.extend(f"{indent}  {n}: {_text_scalar(v)}" for n, v in zip(names, values))
+            continue
         text = _text_value(value, msg, field.name)
+        if isinstance(value, int) and not isinstance(value, bool):
+            name = enum_name(type_name, field.name, value)
+            if name is not None:
+                text = f"{name} ({value})"
         if text is not None:
             lines.append(f"{indent}{field.name}: {text}")
         elif isinstance(value, (list, tuple)):
@@ -486,17 +551,31 @@ def to_jsonable(value: Any) -> Any:
 class Echo:
     """Prints the messages of one channel, decoded (``--echo``).
 
+    The channel is found by the rule of :mod:`lexlcm.tools.channels`: with
+    ``prefix``, exactly ``prefix + channel``; otherwise ``channel`` itself, or
+    the first ``P/channel`` seen of a run prefix ``P`` (announced on ``notice``;
+    a second run's ``Q/channel`` is named there once, and left out).
+
     Args:
-        channel: exact channel name.
+        channel: channel name (a protocol name such as ``CAMERA`` finds a run's channel).
         fields: field paths to print (``frame.width``, ``reliability[0]``); empty: all.
         as_json: one JSON object per message instead of text.
         limit: stop after this many messages (``None``: never).
         out: where to print.
+        prefix: the run prefix to look under (``None``: detect it).
+        notice: where the detected channel is announced (``None``: nowhere).
     """
 
     def __init__(self, channel: str, *, fields: Iterable[str] = (), as_json: bool = False,
-                 limit: int | None = None, out: TextIO = sys.stdout):
+                 limit: int | None = None, out: TextIO = sys.stdout, prefix: str | None = None,
+                 notice: TextIO | None = None):
         self.channel = channel
+        self.prefix = prefix
+        self.notice = notice
+        #: the full channel name being echoed, once known
+        self.matched: str | None = None if prefix is None else prefix + channel
+        self._others: set[str] = set()
+        self.seen: set[str] = set()
         self.fields = [p for f in fields for p in f.split(",") if p]
         self._parsed = {p: _parse_field_path(p) for p in self.fields}
         self.as_json = as_json
@@ -524,9 +603,39 @@ class Echo:
                                   f"(fields: {', '.join(known)})", key_path="--field")
         self._checked_types.add(msg_type)
 
+    def matches(self, channel: str) -> bool:
+        """True if ``channel`` is the echoed one (the first match fixes it, see the class)."""
+        if channel == self.matched:
+            return True
+        if self.matched is not None and self.prefix is not None:
+            return False
+        if self.matched is None and channel == self.channel:
+            self.matched = channel
+            return True
+        split = split_prefix(channel)
+        if split is None or split[1] != self.channel:
+            return False
+        if self.matched is None:
+            self.matched = channel
+            self._say(f"echoing {channel} (run prefix {split[0]!r}; choose another with "
+                      f"--prefix)")
+            return True
+        if channel not in self._others:
+            self._others.add(channel)
+            self._say(f"{channel} is on the bus too; left out (choose it with --prefix "
+                      f"{split[0]})")
+        return False
+
+    def _say(self, text: str) -> None:
+        if self.notice is not None:
+            print(f"lexlcm spy: {text}", file=self.notice, flush=True)
+
     def __call__(self, channel: str, data: bytes, t: float) -> None:
         """Handle one payload (any channel; others are ignored)."""
-        if channel != self.channel or self.done:
+        if self.done:
+            return
+        self.seen.add(channel)
+        if not self.matches(channel):
             return
         if self._start is None:
             self._start = t
@@ -644,19 +753,30 @@ def run_live(url: str | None, pattern: str, on_payload: Callable[[str, bytes, fl
     from lexlcm.bus.node import Node
 
     node = Node("spy", url=resolve_url(url), heartbeat_period_s=None, clock=clock)
+    failure: list[BaseException] = []
+
+    def handler(channel: str, data: bytes) -> None:
+        # A user's mistake found in a payload (a misspelt --field) or a closed
+        # stdout must end the command, not be logged by the node and ignored.
+        if failure:
+            return
+        try:
+            on_payload(channel, data, clock())
+        except (LexlcmError, BrokenPipeError) as e:
+            failure.append(e)
+
     try:
         try:
             node.install_signal_handlers()
         except ValueError:  # not the main thread (tests): Ctrl-C handling stays Python's
             pass
-        node.subscribe_raw(pattern, lambda channel, data: on_payload(channel, data, clock()),
-                           queue="deep")
+        node.subscribe_raw(pattern, handler, queue="deep")
         if announce is not None:
             print(f"lexlcm spy: listening on {node.url}", file=announce, flush=True)
         start = clock()
         deadline = None if duration_s is None else start + duration_s
         next_period = None if period_s is None else start + period_s
-        while not node.stop_requested and not done():
+        while not node.stop_requested and not done() and not failure:
             now = clock()
             if deadline is not None and now >= deadline:
                 break
@@ -666,6 +786,8 @@ def run_live(url: str | None, pattern: str, on_payload: Callable[[str, bytes, fl
             if next_period is not None:
                 wait = min(wait, next_period - now)
             node.spin_once(max(0.0, wait))
+            if failure:
+                break
             if after_spin is not None:
                 after_spin()
             now = clock()
@@ -673,54 +795,195 @@ def run_live(url: str | None, pattern: str, on_payload: Callable[[str, bytes, fl
                 if on_period is not None:
                     on_period(now, start)
                 next_period = max(next_period + period_s, now)
-        if not done():
+        if not done() and not failure:
             node.spin_once(0.0)  # what arrived before the stop belongs in the final figures
+        if failure:
+            raise failure[0]
         return start, clock()
     finally:
         node.close()
 
 
+# ---------------------------------------------------------------------- nodes
+
+class NodeList:
+    """The processes on the bus, from their heartbeats (``--nodes``).
+
+    One entry per (run prefix, node name, pid): the last heartbeat's state,
+    the node's uptime (heartbeat number times its period), the time since its
+    last heartbeat and its counters.
+    """
+
+    def __init__(self) -> None:
+        self.nodes: dict[tuple[str, str, int], dict[str, Any]] = {}
+
+    def __call__(self, channel: str, data: bytes, t: float) -> None:
+        """Account one payload (heartbeats of any channel; the rest is ignored)."""
+        info = lookup(data)
+        if info is None or info.name != "heartbeat_t":
+            return
+        try:
+            msg = decode_exact(info.msg_type, data)
+        except MessageDecodeError:
+            return
+        prefix = channel[:-len("HEARTBEAT")] if channel.endswith("HEARTBEAT") else channel + " "
+        self.nodes[(prefix, msg.node, msg.pid)] = {
+            "prefix": prefix, "node": msg.node, "pid": msg.pid, "state": msg.state,
+            "uptime_s": round(msg.seq * msg.heartbeat_period_s, 3),
+            "heartbeat_period_s": msg.heartbeat_period_s, "last_t": t,
+            "counters": dict(zip(msg.counter_names, msg.counter_values)),
+        }
+
+    def records(self, now: float) -> list[dict[str, Any]]:
+        """One record per node (``age_s``: since its last heartbeat), sorted by prefix and name."""
+        out = []
+        for key in sorted(self.nodes):
+            entry = dict(self.nodes[key])
+            entry["age_s"] = round(now - entry.pop("last_t"), 3)
+            out.append(entry)
+        return out
+
+
+def render_nodes(records: list[dict[str, Any]], *, title: str) -> list[str]:
+    """The node list as text: one line per node, then its counters as ``name: value``."""
+    lines = [f"{title}  {len(records)} nodes"]
+    for r in records:
+        lines.append(f"{r['prefix'] or '-'}  {r['node']}  pid {r['pid']}  {r['state']}  "
+                     f"up {r['uptime_s']:.1f} s  last heartbeat {r['age_s']:.1f} s ago")
+        lines.extend(f"    {name}: {value}" for name, value in r["counters"].items())
+    if not records:
+        lines.append("(no heartbeats yet)")
+    return lines
+
+
 # ---------------------------------------------------------------------- main
+
+#: Seconds of traffic without the echoed channel after which the live echo says so.
+ECHO_HINT_AFTER_S = 3.0
+
 
 def _check_args(args: Any) -> None:
     if args.period is not None and args.period <= 0:
         raise ConfigError(f"expected a period > 0 s, got {args.period}", key_path="--period")
     if args.duration is not None and args.duration <= 0:
         raise ConfigError(f"expected a duration > 0 s, got {args.duration}", key_path="--duration")
+    if getattr(args, "window", None) is not None and args.window <= 0:
+        raise ConfigError(f"expected a window > 0 s, got {args.window}", key_path="--window")
     if args.n is not None and args.n <= 0:
         raise ConfigError(f"expected N > 0, got {args.n}", key_path="-n")
     if args.echo is None and (args.n is not None or args.field):
         raise ConfigError("-n and --field go with --echo CHANNEL", key_path="--echo")
     if args.log and args.url:
         raise ConfigError("give either --log FILE or --url URL, not both", key_path="--log")
+    if getattr(args, "nodes", False) and args.echo is not None:
+        raise ConfigError("give either --nodes or --echo CHANNEL, not both", key_path="--nodes")
 
 
 def main(args: Any, *, out: TextIO | None = None) -> int:
-    """``lexlcm spy``: see the module docstring; ``args`` as parsed by :mod:`lexlcm.cli`."""
+    """``lexlcm spy``: see the module docstring; ``args`` as parsed by :mod:`lexlcm.cli`.
+
+    A closed stdout (``lexlcm spy --echo CAMERA | head -3``) raises
+    ``BrokenPipeError``, which :func:`lexlcm.cli.main` turns into a quiet exit.
+    """
     out = sys.stdout if out is None else out
     _check_args(args)
-    try:
-        if args.echo is not None:
-            return _main_echo(args, out)
-        return _main_table(args, out)
-    except BrokenPipeError:  # `lexlcm spy --json | head`
-        return 0
+    if args.echo is not None:
+        return _main_echo(args, out)
+    if getattr(args, "nodes", False):
+        return _main_nodes(args, out)
+    return _main_table(args, out)
 
 
 def _main_echo(args: Any, out: TextIO) -> int:
-    echo = Echo(args.echo, fields=args.field, as_json=args.json, limit=args.n, out=out)
+    prefix = getattr(args, "prefix", None)
     if args.log:
+        channel = resolve_channel(args.echo, log_channels(args.log), prefix)
+        echo = Echo(channel, fields=args.field, as_json=args.json, limit=args.n, out=out,
+                    prefix="")
         run_log(args.log, echo, duration_s=args.duration, done=lambda: echo.done)
+        return 0
+    echo = Echo(args.echo, fields=args.field, as_json=args.json, limit=args.n, out=out,
+                prefix=prefix, notice=sys.stderr)
+    started = time.monotonic()
+    hinted: list[bool] = []
+
+    def hint() -> None:
+        if hinted or echo.printed or time.monotonic() - started < ECHO_HINT_AFTER_S:
+            return
+        others = echo.seen - {SELF_TEST_CHANNEL}
+        if not others:
+            return
+        hinted.append(True)
+        wanted = echo.matched or args.echo
+        print(f"lexlcm spy: no channel matches {wanted} yet{suggestion(args.echo, others)} "
+              f"(seen: {', '.join(sorted(others)[:12])})", file=sys.stderr, flush=True)
+
+    run_live(args.url, ".*", echo, duration_s=args.duration, done=lambda: echo.done,
+             after_spin=hint)
+    return 0
+
+
+def _channel_filter(args: Any, log_names: Iterable[str] | None) -> Callable[[str], bool]:
+    """Which channels the table counts: ``--channels REGEX`` under ``--prefix`` or a run prefix.
+
+    On the live bus the regex may match the whole name or the name after its
+    run prefix (``--channels 'CAMERA|ACTION'`` finds ``lexlcm8652/CAMERA``).
+    """
+    from lexlcm.tools.channels import resolve_pattern
+
+    pattern = getattr(args, "channels", None) or ".*"
+    prefix = getattr(args, "prefix", None)
+    if log_names is not None:
+        wanted, _ = resolve_pattern(pattern, log_names, prefix)
+        return lambda channel: wanted.fullmatch(channel) is not None
+    bare, _ = resolve_pattern(pattern, (), None)
+    if prefix is not None:
+        return lambda channel: (channel.startswith(prefix)
+                                and bare.fullmatch(channel[len(prefix):]) is not None)
+
+    def accept(channel: str) -> bool:
+        if bare.fullmatch(channel):
+            return True
+        split = split_prefix(channel)
+        return split is not None and bare.fullmatch(split[1]) is not None
+
+    return accept
+
+
+def _main_nodes(args: Any, out: TextIO) -> int:
+    nodes = NodeList()
+    source = args.log or resolve_url(args.url)
+    printer = TablePrinter(out, in_place=out.isatty() and not args.log)
+
+    def report(now: float, start: float, final: bool = False) -> None:
+        records = nodes.records(now)
+        if args.json:
+            out.write("".join(json.dumps({"t": round(now - start, 6), "final": final, **r}) + "\n"
+                              for r in records))
+            out.flush()
+        elif final or not args.log:
+            printer.show(render_nodes(records, title=f"lexlcm spy --nodes  {source}  "
+                                                     f"t={now - start:.1f} s"))
+
+    if args.log:
+        start, end = run_log(args.log, nodes, duration_s=args.duration)
     else:
-        run_live(args.url, re.escape(args.echo), echo, duration_s=args.duration,
-                 done=lambda: echo.done)
+        start, end = run_live(args.url, ".*", nodes, duration_s=args.duration,
+                              period_s=args.period, on_period=report)
+    report(end, start, final=True)
     return 0
 
 
 def _main_table(args: Any, out: TextIO) -> int:
-    spy = Spy()
+    window = getattr(args, "window", None) or WINDOW_S
+    spy = Spy(window_s=window, bounded=not args.log)
     source = args.log or resolve_url(args.url)
     printer = TablePrinter(out, in_place=out.isatty() and not args.log)
+    accept = _channel_filter(args, log_channels(args.log) if args.log else None)
+
+    def account(channel: str, data: bytes, t: float) -> None:
+        if accept(channel):
+            spy.account(channel, data, t)
 
     def report(now: float, start: float, final: bool = False) -> None:
         records = spy.snapshot(now, start=start, final=final)
@@ -728,8 +991,9 @@ def _main_table(args: Any, out: TextIO) -> int:
             out.write("".join(json.dumps(r) + "\n" for r in records))
             out.flush()
         elif final or not args.log:  # a log is read at full speed: only its final table
+            width = shutil.get_terminal_size().columns if out.isatty() else None
             printer.show(render_table(records, title=f"lexlcm spy  {source}  "
-                                                      f"t={now - start:.1f} s"))
+                                                      f"t={now - start:.1f} s", width=width))
 
     if args.log:
         def log_period(now: float, start: float) -> None:
@@ -737,14 +1001,16 @@ def _main_table(args: Any, out: TextIO) -> int:
             report(now, start)
 
         def after_event() -> None:
-            if spy.pending >= 1000:  # no LCM queue to drain: check in batches
+            # No LCM queue to drain: check in batches; the backlog is unbounded here,
+            # so every payload of a log is checked whatever its size.
+            if spy.pending >= MAX_PENDING_MESSAGES or spy.pending_bytes >= MAX_PENDING_BYTES:
                 spy.check_pending(None)
 
-        start, end = run_log(args.log, spy.account, duration_s=args.duration,
+        start, end = run_log(args.log, account, duration_s=args.duration,
                              period_s=args.period if args.json else None,
                              on_period=log_period, after_event=after_event)
     else:
-        start, end = run_live(args.url, ".*", spy.account, duration_s=args.duration,
+        start, end = run_live(args.url, ".*", account, duration_s=args.duration,
                               period_s=args.period, on_period=report,
                               after_spin=spy.check_pending)
     spy.check_pending(None)

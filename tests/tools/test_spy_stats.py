@@ -57,8 +57,8 @@ def test_window_forgets_old_arrivals_but_not_the_count():
     # window [3.0, 4.0] holds 3.0, 3.5, 4.0: 2 intervals over 1 s
     assert r["rate_hz"] == pytest.approx(2.0)
     assert r["count"] == 13
-    stale = _record(spy, "A", 10.0)  # nothing in the last second: no rate, large age
-    assert stale["rate_hz"] is None and stale["age_s"] == pytest.approx(6.0)
+    stale = _record(spy, "A", 10.0)  # nothing in the last second: rate 0, large age
+    assert stale["rate_hz"] == 0.0 and stale["age_s"] == pytest.approx(6.0)
 
 
 def test_sequence_gaps_repeats_and_resets():

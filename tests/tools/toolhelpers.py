@@ -55,11 +55,14 @@ def load_tool(name: str) -> Any:
 class Publisher:
     """``python -m lexlcm.tools.traffic`` in a child process, started on ``go()``."""
 
-    def __init__(self, url: str, *, duration_s: float, rates: str | None = None):
+    def __init__(self, url: str, *, duration_s: float, rates: str | None = None,
+                 prefix: str = ""):
         cmd = [PYTHON, "-m", "lexlcm.tools.traffic", "--url", url, "--duration", str(duration_s),
                "--wait-go"]
         if rates:
             cmd += ["--rates", rates]
+        if prefix:
+            cmd += ["--prefix", prefix]
         self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                      stderr=subprocess.PIPE, text=True, env=child_env(), cwd=REPO)
         line = self.proc.stdout.readline()
