@@ -80,6 +80,11 @@ DRIVER_PARAMS: dict[str, Param] = {
                             low=1, high=100),
     "emulator_motion_s": Param(float, 0.2, "how long the firmware emulator takes per motion",
                                low=0.0, high=10.0),
+    "emulator_watchdog_s": Param(float, 0.25, "the firmware emulator's watchdog period T "
+                                 "(a motion stops after 2T without a line from the host)",
+                                 low=0.01, high=10.0),
+    "emulator_motion_cap_s": Param(float, 15.0, "the firmware emulator's longest motion",
+                                   low=0.1, high=120.0),
     # --- task (sections 3.2.3 and 3.3)
     "working_distance_m": Param(float, 0.31, "robot centre to object centre when facing it",
                                 low=0.05, high=3.0),

@@ -11,7 +11,9 @@ slave's path, which pyserial opens like any serial device. Tests and
 
 Fault injection (tests): :meth:`Firmware.drop_replies`,
 :meth:`Firmware.corrupt_replies`, :attr:`Firmware.mute`,
-:meth:`Firmware.fail_next`.
+:meth:`Firmware.fail_next`; the robot's e-stop button:
+:meth:`Firmware.press_estop`. :attr:`Firmware.stops` records every time the
+wheels were stopped and why, for the safety tests.
 """
 
 from __future__ import annotations
@@ -25,13 +27,34 @@ import tty
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hardware_driver.kicker import (CIRCLE, DONE, ERR, KICK, MAX_LINE_BYTES, MOVE, OK, PING,
-                                    PROTOCOL_NAME, PROTOCOL_VERSION, STOP, ProtocolError,
-                                    encode_line, parse_line)
+from hardware_driver.kicker import (
+    CIRCLE,
+    CLEAR_ESTOP,
+    DONE,
+    ERR,
+    ESTOP,
+    HEARTBEAT,
+    KICK,
+    MAX_LINE_BYTES,
+    MOVE,
+    OK,
+    OUTCOME_RUNNING,
+    PING,
+    PROTOCOL_NAME,
+    PROTOCOL_VERSION,
+    STATE_ESTOP,
+    STATE_IDLE,
+    STATE_MOVING,
+    STATE_READY,
+    STOP,
+    ProtocolError,
+    encode_line,
+    parse_line,
+)
 
 log = logging.getLogger(__name__)
 
-__all__ = ["Firmware", "KickerEmulator", "Executed"]
+__all__ = ["Firmware", "KickerEmulator", "Executed", "WheelStop"]
 
 #: Argument count and inclusive integer ranges of each command (docs/hardware.md).
 _ARG_RANGES: dict[str, tuple[tuple[int, int], ...]] = {
@@ -40,6 +63,9 @@ _ARG_RANGES: dict[str, tuple[tuple[int, int], ...]] = {
     CIRCLE: ((-36000, 36000), (50, 3000)),                    # centidegrees, mm
     MOVE: ((-5000, 5000), (-5000, 5000), (-36000, 36000)),    # mm, mm, centidegrees
     STOP: (),
+    HEARTBEAT: (),
+    ESTOP: (),
+    CLEAR_ESTOP: (),
 }
 
 
@@ -52,33 +78,72 @@ class Executed:
     args: tuple[int, ...]
 
 
+@dataclass(frozen=True)
+class WheelStop:
+    """A motion that ended other than by finishing: when, which, why.
+
+    Attributes:
+        at: the firmware clock when the wheels (or arms) stopped.
+        seq: the motion's seq.
+        reason: ``STOPPED``, ``WATCHDOG``, ``TIMECAP`` or ``ESTOP``.
+        silent_s: time since the last line the firmware could read.
+    """
+
+    at: float
+    seq: int
+    reason: str
+    silent_s: float
+
+
 class Firmware:
     """The microcontroller's protocol logic.
 
     Args:
         motion_s: how long a kick, circle or move takes.
+        watchdog_s: the watchdog period T: a motion stops after 2T without a
+            readable line from the host.
+        motion_cap_s: no motion runs longer than this.
         clock: monotonic seconds.
 
     Attributes:
         executed: every command carried out, in order (duplicates answered from
-            memory are not in it).
+            memory, ``H`` and ``P`` are not in it).
+        stops: every motion that was cut short, in order.
         mute: while True, nothing is answered (a dead or unplugged board).
+        estop: the emergency stop is latched.
+        kicker_armed: False after a watchdog stop until the next ``P``.
     """
 
-    def __init__(self, *, motion_s: float = 0.2, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, *, motion_s: float = 0.2, watchdog_s: float = 0.25,
+                 motion_cap_s: float = 15.0, clock: Callable[[], float] = time.monotonic):
+        if watchdog_s <= 0 or motion_cap_s <= 0:
+            raise ValueError("watchdog_s and motion_cap_s must be > 0")
         self.motion_s = motion_s
+        self.watchdog_s = watchdog_s
+        self.motion_cap_s = motion_cap_s
         self.clock = clock
         self.executed: list[Executed] = []
+        self.stops: list[WheelStop] = []
         self.mute = False
+        self.estop = False
+        self.kicker_armed = True
         self._buffer = b""
         self._last_line: bytes | None = None     # the last command, for duplicate detection
         self._last_replies: list[bytes] = []     # what was sent for it so far
-        self._motion: tuple[int, float] | None = None  # (seq, end time) of the running motion
+        self._motion: tuple[int, float, str] | None = None  # (seq, end time, outcome at end)
+        self._last_motion: tuple[int, str] = (0, DONE)       # (seq, outcome) for H
+        self._last_rx = clock()
         self._drop = 0
         self._drop_verb: str | None = None
         self._corrupt = 0
         self._fail_reason: str | None = None
         self._lock = threading.Lock()
+
+    @property
+    def moving(self) -> bool:
+        """A motion is running (wheels or arms powered)."""
+        with self._lock:
+            return self._motion is not None
 
     # ------------------------------------------------------------------ faults
 
@@ -98,12 +163,18 @@ class Firmware:
         with self._lock:
             self._fail_reason = reason
 
+    def press_estop(self) -> bytes:
+        """The robot's e-stop button: latch, stop any motion; returns the bytes to send."""
+        with self._lock:
+            return b"".join(self._latch_estop())
+
     # ------------------------------------------------------------------ protocol
 
     def feed(self, data: bytes) -> bytes:
         """Take received bytes; return the bytes to send back."""
         out = []
         with self._lock:
+            out.extend(self._tick())  # a deadline that passed before these bytes came
             self._buffer += data
             while True:
                 newline = self._buffer.find(b"\n")
@@ -118,16 +189,17 @@ class Firmware:
         return b"".join(out)
 
     def poll(self) -> bytes:
-        """Advance time: the bytes to send because a motion finished (``DONE``)."""
+        """Advance time: the bytes to send because a motion finished or was cut short."""
         with self._lock:
             return b"".join(self._tick())
 
     def seconds_to_next_event(self) -> float | None:
-        """Time until the running motion ends (None: nothing scheduled)."""
+        """Time until the running motion ends or the watchdog fires (None: nothing scheduled)."""
         with self._lock:
             if self._motion is None:
                 return None
-            return max(0.0, self._motion[1] - self.clock())
+            due = min(self._motion[1], self._last_rx + 2 * self.watchdog_s)
+            return max(0.0, due - self.clock())
 
     def _send(self, line: bytes, *, remember: bool = False) -> bytes:
         if remember:
@@ -145,6 +217,23 @@ class Firmware:
             return body + b"*" + wrong + b"\n"
         return line
 
+    def _cut(self, reason: str) -> list[bytes]:
+        """Stop the running motion now, ending it with ``ERR <seq> <reason>``."""
+        if self._motion is None:
+            return []
+        seq = self._motion[0]
+        self._motion = None
+        now = self.clock()
+        self.stops.append(WheelStop(now, seq, reason, now - self._last_rx))
+        self._last_motion = (seq, reason)
+        return [self._send(encode_line(ERR, seq, reason),
+                           remember=self._last_line is not None
+                           and self._last_line.split(b" ")[1:2] == [str(seq).encode()])]
+
+    def _latch_estop(self) -> list[bytes]:
+        self.estop = True
+        return self._cut("ESTOP")
+
     def _on_line(self, raw: bytes) -> list[bytes]:
         if raw.strip() == b"":
             return []
@@ -154,6 +243,7 @@ class Firmware:
             return [self._send(encode_line(ERR, None, "CHECKSUM"))]
         if line.seq is None or not 1 <= line.seq <= 65535:
             return [self._send(encode_line(ERR, None, "SYNTAX"))]
+        self._last_rx = self.clock()  # a readable line from the host feeds the watchdog
         if line.verb != PING and raw == self._last_line:
             # a resend of the last command: replay what was said, never act twice
             return [self._send(r) for r in self._last_replies]
@@ -168,33 +258,59 @@ class Firmware:
             return [self._send(encode_line(ERR, line.seq, "RANGE"))]
         if line.verb == PING:
             self._last_line, self._last_replies = None, []  # P clears the duplicate memory
-            return [self._send(encode_line(OK, line.seq, PROTOCOL_NAME, PROTOCOL_VERSION))]
-        if line.verb == STOP:
-            out = []
-            if self._motion is not None:
-                stopped_seq = self._motion[0]
-                self._motion = None
-                out.append(self._send(encode_line(ERR, stopped_seq, "STOPPED")))
+            self._last_motion = (0, DONE)
+            self.kicker_armed = True
+            return [self._send(encode_line(OK, line.seq, PROTOCOL_NAME, PROTOCOL_VERSION,
+                                           round(self.watchdog_s * 1000),
+                                           round(self.motion_cap_s * 1000),
+                                           STATE_ESTOP if self.estop else STATE_READY))]
+        if line.verb == HEARTBEAT:  # outside the duplicate memory: it never moves anything
+            state = STATE_ESTOP if self.estop else \
+                STATE_MOVING if self._motion is not None else STATE_IDLE
+            motion_seq, outcome = (self._motion[0], OUTCOME_RUNNING) if self._motion is not None \
+                else self._last_motion
+            return [self._send(encode_line(OK, line.seq, state, motion_seq, outcome))]
+        if line.verb in (STOP, ESTOP, CLEAR_ESTOP):
+            out = self._latch_estop() if line.verb == ESTOP else self._cut("STOPPED")
+            if line.verb == CLEAR_ESTOP:
+                self.estop = False
             self._last_line, self._last_replies = raw, []
-            self.executed.append(Executed(STOP, line.seq, values))
+            self.executed.append(Executed(line.verb, line.seq, values))
             out.append(self._send(encode_line(OK, line.seq), remember=True))
             out.append(self._send(encode_line(DONE, line.seq), remember=True))
             return out
+        if self.estop:
+            return [self._send(encode_line(ERR, line.seq, "ESTOP"))]
         if self._motion is not None:
             return [self._send(encode_line(ERR, line.seq, "BUSY"))]
+        if line.verb == KICK and not self.kicker_armed:
+            return [self._send(encode_line(ERR, line.seq, "DISARMED"))]
         self._last_line, self._last_replies = raw, []
         self.executed.append(Executed(line.verb, line.seq, values))
-        self._motion = (line.seq, self.clock() + self.motion_s)
+        if self.motion_s > self.motion_cap_s:
+            self._motion = (line.seq, self.clock() + self.motion_cap_s, "TIMECAP")
+        else:
+            self._motion = (line.seq, self.clock() + self.motion_s, DONE)
         return [self._send(encode_line(OK, line.seq), remember=True)]
 
     def _tick(self) -> list[bytes]:
-        if self._motion is None or self.clock() < self._motion[1]:
+        if self._motion is None:
             return []
-        seq = self._motion[0]
+        now = self.clock()
+        if now - self._last_rx > 2 * self.watchdog_s:
+            self.kicker_armed = False
+            return self._cut("WATCHDOG")
+        seq, end, outcome = self._motion
+        if now < end:
+            return []
+        if outcome != DONE:
+            return self._cut(outcome)
         self._motion = None
         if self._fail_reason is not None:
             reason, self._fail_reason = self._fail_reason, None
+            self._last_motion = (seq, reason)
             return [self._send(encode_line(ERR, seq, reason), remember=True)]
+        self._last_motion = (seq, DONE)
         return [self._send(encode_line(DONE, seq), remember=True)]
 
 
@@ -206,11 +322,13 @@ class KickerEmulator:
 
     Args:
         firmware: the protocol logic (default: a new :class:`Firmware`).
-        motion_s: motion duration of the default firmware.
+        motion_s, watchdog_s, motion_cap_s: those of the default firmware.
     """
 
-    def __init__(self, firmware: Firmware | None = None, *, motion_s: float = 0.2):
-        self.firmware = firmware if firmware is not None else Firmware(motion_s=motion_s)
+    def __init__(self, firmware: Firmware | None = None, *, motion_s: float = 0.2,
+                 watchdog_s: float = 0.25, motion_cap_s: float = 15.0):
+        self.firmware = firmware if firmware is not None else \
+            Firmware(motion_s=motion_s, watchdog_s=watchdog_s, motion_cap_s=motion_cap_s)
         self._master: int | None = None
         self._slave: int | None = None
         self._thread: threading.Thread | None = None
@@ -247,6 +365,12 @@ class KickerEmulator:
                     os.write(master, out)
                 except OSError:
                     return
+
+    def press_estop(self) -> None:
+        """Press the robot's e-stop button (the firmware latches and tells the host)."""
+        out = self.firmware.press_estop()
+        if out and self._master is not None:
+            os.write(self._master, out)
 
     def stop(self) -> None:
         """Stop the thread and close both ends. Idempotent."""

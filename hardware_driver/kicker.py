@@ -12,9 +12,11 @@ command or reply per line::
 per new command (wrapping to 1); a resend repeats the line byte for byte.
 
 Host -> firmware: ``P`` ping, ``K`` kick, ``R`` circle about the point ahead,
-``M`` base move, ``S`` stop. Firmware -> host: ``OK <seq>`` (accepted, motion
-started), ``DONE <seq>`` (motion finished), ``ERR <seq> <REASON>`` (refused or
-failed; ``ERR - CHECKSUM`` when the seq itself could not be trusted).
+``M`` base move, ``S`` stop, ``H`` heartbeat and status query, ``E`` emergency
+stop, ``X`` clear the emergency stop. Firmware -> host: ``OK <seq>``
+(accepted, motion started; for ``P`` and ``H`` with the answer),
+``DONE <seq>`` (motion finished), ``ERR <seq> <REASON>`` (refused or failed;
+``ERR - CHECKSUM`` when the seq itself could not be trusted).
 
 Reliability. The host resends an unanswered command after ``ack_timeout_s``,
 at most ``retries`` times, with the same seq; the firmware remembers its last
@@ -22,7 +24,21 @@ command and answers a byte-identical repeat from memory (it re-sends the
 ``OK``, and the ``DONE`` if the motion has finished) without moving again. So
 a lost reply never makes the robot kick twice. ``P`` also clears that memory,
 so a restarted host that reuses seqs is never answered from a previous life.
+Once a motion is accepted the host waits for its ``DONE`` for up to
+``motion_timeout_s``; a line it could not read meanwhile (it may have been the
+``DONE``) is answered by a status query ``H``, which says how the motion
+stands, so a lost ``DONE`` costs one exchange, not the whole timeout.
 Every failure becomes a :class:`~lexlcm.errors.HardwareError` naming the port.
+
+Safety (the firmware side, which must hold whatever the host does). ``P``
+answers ``OK <seq> LEXKICK 2 <T_ms> <cap_ms> <READY|ESTOP>``: the watchdog
+period T and the motion time cap. While a motion runs the host sends ``H`` at
+least every T; after 2T without a readable line the firmware stops the
+wheels, disarms the kicker (until the next ``P``) and ends the motion with
+``ERR <seq> WATCHDOG``, so a dead host never leaves the robot driving. No
+motion runs longer than the cap (``ERR <seq> TIMECAP``). ``E`` (or the
+robot's e-stop button) stops everything and latches: every motion is refused
+with ``ERR <seq> ESTOP``, across reconnects, until an explicit ``X``.
 """
 
 from __future__ import annotations
@@ -39,12 +55,12 @@ log = logging.getLogger(__name__)
 
 __all__ = ["PROTOCOL_NAME", "PROTOCOL_VERSION", "MAX_LINE_BYTES", "MAX_SEQ", "Line",
            "ProtocolError", "checksum", "encode_line", "parse_line", "KickerLink",
-           "KickerRefused"]
+           "KickerRefused", "KickerStatus"]
 
 #: What the firmware names itself in its answer to ``P``.
 PROTOCOL_NAME = "LEXKICK"
 #: Protocol version this host speaks; the firmware must answer ``P`` with it.
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2
 #: Longest line either side may send, newline included (firmware buffers are small).
 MAX_LINE_BYTES = 64
 #: Largest seq; after it the host wraps to 1 (0 is never used).
@@ -52,11 +68,20 @@ MAX_SEQ = 65535
 
 #: Command verbs (host -> firmware) and reply verbs (firmware -> host).
 PING, KICK, CIRCLE, MOVE, STOP = "P", "K", "R", "M", "S"
+HEARTBEAT, ESTOP, CLEAR_ESTOP = "H", "E", "X"
 OK, DONE, ERR = "OK", "DONE", "ERR"
-COMMAND_VERBS = (PING, KICK, CIRCLE, MOVE, STOP)
+COMMAND_VERBS = (PING, KICK, CIRCLE, MOVE, STOP, HEARTBEAT, ESTOP, CLEAR_ESTOP)
+MOTION_VERBS = (KICK, CIRCLE, MOVE)
 REPLY_VERBS = (OK, DONE, ERR)
-#: ``ERR`` reasons the firmware may give.
-ERR_REASONS = ("CHECKSUM", "SYNTAX", "RANGE", "BUSY", "STOPPED", "STALL")
+#: ``ERR`` reasons the firmware may give. WATCHDOG: the host fell silent for 2T;
+#: TIMECAP: the motion reached the time cap; ESTOP: the emergency stop is latched;
+#: DISARMED: a kick after a watchdog stop, before the next ``P``.
+ERR_REASONS = ("CHECKSUM", "SYNTAX", "RANGE", "BUSY", "STOPPED", "STALL", "WATCHDOG",
+               "TIMECAP", "ESTOP", "DISARMED")
+#: Firmware states in the answers to ``P`` and ``H``.
+STATE_READY, STATE_IDLE, STATE_MOVING, STATE_ESTOP = "READY", "IDLE", "MOVING", "ESTOP"
+#: The outcome token of a running motion in a status answer (else DONE or an ERR reason).
+OUTCOME_RUNNING = "RUN"
 
 
 class ProtocolError(ValueError):
@@ -137,15 +162,30 @@ def parse_line(raw: bytes) -> Line:
 
 
 class KickerRefused(HardwareError):
-    """The firmware answered ``ERR`` to a command (busy, out of range, stalled, ...).
+    """The firmware answered ``ERR`` to a command (busy, out of range, stalled, e-stopped, ...).
 
     Attributes:
-        reason: the firmware's reason token (e.g. ``BUSY``).
+        reason: the firmware's reason token (e.g. ``BUSY``, ``ESTOP``).
     """
 
     def __init__(self, message: str, reason: str):
         super().__init__(message)
         self.reason = reason
+
+
+@dataclass(frozen=True)
+class KickerStatus:
+    """The firmware's answer to ``H``.
+
+    Attributes:
+        state: ``IDLE``, ``MOVING`` or ``ESTOP``.
+        motion_seq: seq of the last motion it accepted (0: none since ``P``).
+        outcome: ``RUN`` while that motion runs, then ``DONE`` or its ``ERR`` reason.
+    """
+
+    state: str
+    motion_seq: int
+    outcome: str
 
 
 def _open_serial(port: str, baud: int, poll_s: float) -> Any:
@@ -162,10 +202,13 @@ class KickerLink:
     """The host side of the kicker protocol over one serial port.
 
     Life cycle: ``open()`` (opens the port and checks the firmware with ``P``),
-    any number of ``kick`` / ``circle`` / ``move`` / ``stop``, ``close()``.
-    Every motion call blocks until the firmware reports ``DONE``; while it
-    waits it calls ``idle()`` between reads, so a single-threaded driver keeps
-    publishing camera frames during a kick.
+    any number of ``kick`` / ``circle`` / ``move`` / ``stop`` / ``status`` /
+    ``estop`` / ``clear_estop``, ``close()``. Every motion call blocks until
+    the firmware reports ``DONE``; while it waits it sends the watchdog
+    heartbeat ``H`` every half period and calls ``idle()`` between reads, so a
+    single-threaded driver keeps publishing camera frames during a kick (and
+    ``idle`` may raise to abandon the wait; the motion then goes on until
+    ``stop()`` or the firmware's watchdog).
 
     Args:
         port: device path (``/dev/ttyUSB0``) or pyserial URL.
@@ -181,8 +224,12 @@ class KickerLink:
     Attributes:
         stats: counters: ``commands``, ``resends``, ``bad_lines`` (checksum or
             syntax errors received), ``stale_replies`` (answers to other seqs),
-            ``timeouts``, ``errors`` (``ERR`` answers).
-        firmware: ``"LEXKICK 1"`` (the ``P`` answer) once open.
+            ``timeouts``, ``errors`` (``ERR`` answers), ``status_queries``
+            (``H`` sent to ask for a lost ``DONE``), ``heartbeats``.
+        firmware: ``"LEXKICK 2"`` once open.
+        watchdog_s: the firmware's watchdog period T (from its ``P`` answer).
+        motion_cap_s: the firmware's longest motion (from its ``P`` answer).
+        estopped: the firmware's emergency stop is latched (as last reported).
     """
 
     def __init__(self, port: str, *, baud: int = 115200, ack_timeout_s: float = 0.3,
@@ -200,8 +247,11 @@ class KickerLink:
         self.poll_s = poll_s
         self.clock = clock
         self.firmware: str | None = None
+        self.watchdog_s: float | None = None
+        self.motion_cap_s: float | None = None
+        self.estopped = False
         self.stats = {"commands": 0, "resends": 0, "bad_lines": 0, "stale_replies": 0,
-                      "timeouts": 0, "errors": 0}
+                      "timeouts": 0, "errors": 0, "status_queries": 0, "heartbeats": 0}
         self._serial = serial_port
         self._buffer = b""
         self._seq = 0
@@ -209,7 +259,7 @@ class KickerLink:
     # ------------------------------------------------------------------ life cycle
 
     def open(self) -> str:
-        """Open the port and check the firmware; returns its ``P`` answer (``"LEXKICK 1"``).
+        """Open the port and check the firmware; returns ``"LEXKICK 2"``.
 
         Raises:
             HardwareError: the port cannot be opened, the firmware does not answer,
@@ -223,11 +273,16 @@ class KickerLink:
             pass
         self._buffer = b""
         reply = self._command(PING)
-        if reply.args[:1] != (PROTOCOL_NAME,) or reply.args[1:2] != (str(PROTOCOL_VERSION),):
+        if reply.args[:1] != (PROTOCOL_NAME,) or reply.args[1:2] != (str(PROTOCOL_VERSION),) \
+                or len(reply.args) != 5 or not reply.args[2].isdigit() \
+                or not reply.args[3].isdigit() or int(reply.args[2]) <= 0:
             raise HardwareError(f"kicker on {self.port}: firmware answered "
                                 f"{' '.join(reply.args)!r} to P, expected "
-                                f"'{PROTOCOL_NAME} {PROTOCOL_VERSION}'")
-        self.firmware = " ".join(reply.args)
+                                f"'{PROTOCOL_NAME} {PROTOCOL_VERSION} <T_ms> <cap_ms> <state>'")
+        self.firmware = f"{PROTOCOL_NAME} {PROTOCOL_VERSION}"
+        self.watchdog_s = int(reply.args[2]) / 1000.0
+        self.motion_cap_s = int(reply.args[3]) / 1000.0
+        self.estopped = reply.args[4] == STATE_ESTOP
         return self.firmware
 
     def close(self) -> None:
@@ -274,6 +329,20 @@ class KickerLink:
         """Stop every motor now (a running motion then ends with ``ERR <its seq> STOPPED``)."""
         self._command(STOP, wait_done=True)
 
+    def estop(self) -> None:
+        """Latch the emergency stop: motors off, every motion refused until :meth:`clear_estop`."""
+        self._command(ESTOP, wait_done=True)
+        self.estopped = True
+
+    def clear_estop(self) -> None:
+        """Release a latched emergency stop (the operator's explicit reset)."""
+        self._command(CLEAR_ESTOP, wait_done=True)
+        self.estopped = False
+
+    def status(self) -> KickerStatus:
+        """Ask the firmware how it stands (``H``; also a watchdog heartbeat)."""
+        return self._parse_status(self._command(HEARTBEAT))
+
     # ------------------------------------------------------------------ the exchange
 
     def _next_seq(self) -> int:
@@ -311,6 +380,18 @@ class KickerLink:
             elif idle is not None:
                 idle()
 
+    def _next_reply(self, deadline: float, idle: Callable[[], Any] | None) -> Line | None:
+        """The next readable line before ``deadline``; ``Line("BAD", None)`` for an unreadable one."""
+        raw = self._read_line(deadline, idle)
+        if raw is None:
+            return None
+        try:
+            return parse_line(raw)
+        except ProtocolError as e:
+            self.stats["bad_lines"] += 1
+            log.warning("kicker on %s: ignored a bad line: %s", self.port, e)
+            return Line("BAD", None)
+
     def _await(self, seq: int, verbs: tuple[str, ...], deadline: float,
                idle: Callable[[], Any] | None, sent: bytes) -> Line | None:
         """The first reply to ``seq`` with a verb in ``verbs`` (or ERR), or None at ``deadline``.
@@ -319,14 +400,10 @@ class KickerLink:
         checksum error without a seq: it did not understand the line we sent.
         """
         while True:
-            raw = self._read_line(deadline, idle)
-            if raw is None:
+            reply = self._next_reply(deadline, idle)
+            if reply is None:
                 return None
-            try:
-                reply = parse_line(raw)
-            except ProtocolError as e:
-                self.stats["bad_lines"] += 1
-                log.warning("kicker on %s: ignored a bad line: %s", self.port, e)
+            if reply.verb == "BAD":
                 continue
             if reply.verb == ERR and reply.seq is None:
                 self.stats["bad_lines"] += 1
@@ -341,9 +418,20 @@ class KickerLink:
     def _raise_err(self, reply: Line, sent: bytes) -> None:
         self.stats["errors"] += 1
         reason = reply.args[0] if reply.args else "UNKNOWN"
+        if reason == "ESTOP":
+            self.estopped = True
         raise KickerRefused(f"kicker on {self.port}: firmware answered "
                             f"'ERR {reply.seq} {' '.join(reply.args)}' to "
                             f"{sent.decode('ascii').strip()!r}", reason)
+
+    def _parse_status(self, reply: Line) -> KickerStatus:
+        if len(reply.args) != 3 or not reply.args[1].isdigit():
+            raise HardwareError(f"kicker on {self.port}: firmware answered "
+                                f"{' '.join(reply.args)!r} to H, expected "
+                                f"'<state> <motion seq> <outcome>'")
+        status = KickerStatus(reply.args[0], int(reply.args[1]), reply.args[2])
+        self.estopped = status.state == STATE_ESTOP
+        return status
 
     def _command(self, verb: str, *args: Any, wait_done: bool = False,
                  idle: Callable[[], Any] | None = None) -> Line:
@@ -375,27 +463,64 @@ class KickerLink:
                                 f"at {self.baud} baud?)")
         if not wait_done or ack.verb == DONE:
             return ack
-        done = self._await(seq, (DONE,), self.clock() + self.motion_timeout_s, idle, line)
-        if done is None or done.verb == "RESEND":
-            # The DONE may have been lost: a resend is answered from the firmware's
-            # memory (OK, plus DONE if finished) and never moves the robot again.
-            self.stats["resends"] += 1
-            self._write(line)
-            deadline = self.clock() + self.ack_timeout_s
-            while True:
-                done = self._await(seq, (OK, DONE), deadline, idle, line)
-                if done is None or done.verb in (DONE, ERR, "RESEND"):
-                    break
-        if done is None or done.verb == "RESEND":
-            self.stats["timeouts"] += 1
-            if verb != STOP:
-                try:
-                    self.stop()
-                except HardwareError as e:
-                    log.error("kicker on %s: stop after a timeout failed too: %s", self.port, e)
-            raise HardwareError(f"kicker on {self.port}: {line.decode('ascii').strip()!r} was "
-                                f"accepted but did not finish within {self.motion_timeout_s:g} s "
-                                f"(motors stopped)")
-        if done.verb == ERR:
-            self._raise_err(done, line)
-        return done
+        return self._await_done(verb, seq, line, idle)
+
+    def _await_done(self, verb: str, seq: int, line: bytes,
+                    idle: Callable[[], Any] | None) -> Line:
+        """Wait for the ``DONE`` of the accepted command ``seq``, beating the watchdog.
+
+        A line that cannot be read (ours may have been garbled on the way, or the
+        firmware's ``DONE``) is followed by a status query at once; the answer
+        says whether the motion still runs, ended, or failed.
+        """
+        started = self.clock()
+        deadline = started + self.motion_timeout_s
+        beat_s = (self.watchdog_s or self.ack_timeout_s) / 2.0
+        next_beat = started + beat_s
+        query_seq: int | None = None
+        ask_now = False
+        while True:
+            now = self.clock()
+            if now >= deadline:
+                break
+            if ask_now or now >= next_beat:
+                query_seq = self._next_seq()
+                self.stats["status_queries" if ask_now else "heartbeats"] += 1
+                self._write(encode_line(HEARTBEAT, query_seq))
+                next_beat = now + beat_s
+                ask_now = False
+            reply = self._next_reply(min(next_beat, deadline), idle)
+            if reply is None:
+                continue
+            if reply.verb == "BAD" or (reply.verb == ERR and reply.seq is None):
+                if reply.verb == ERR:
+                    self.stats["bad_lines"] += 1
+                ask_now = True
+                continue
+            if reply.seq == seq:
+                if reply.verb == DONE:
+                    return reply
+                if reply.verb == ERR:
+                    self._raise_err(reply, line)
+                continue  # a replayed OK
+            if reply.seq == query_seq and reply.verb == OK:
+                status = self._parse_status(reply)
+                if status.motion_seq != seq:
+                    raise HardwareError(f"kicker on {self.port}: the firmware's last motion is "
+                                        f"seq {status.motion_seq}, not the accepted "
+                                        f"{line.decode('ascii').strip()!r} (did it restart?)")
+                if status.outcome == DONE:
+                    return Line(DONE, seq)
+                if status.outcome != OUTCOME_RUNNING:
+                    self._raise_err(Line(ERR, seq, (status.outcome,)), line)
+                continue
+            self.stats["stale_replies"] += 1
+        self.stats["timeouts"] += 1
+        if verb != STOP:
+            try:
+                self.stop()
+            except HardwareError as e:
+                log.error("kicker on %s: stop after a timeout failed too: %s", self.port, e)
+        raise HardwareError(f"kicker on {self.port}: {line.decode('ascii').strip()!r} was "
+                            f"accepted but did not finish within {self.motion_timeout_s:g} s "
+                            f"(motors stopped)")

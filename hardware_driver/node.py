@@ -591,7 +591,9 @@ def main(args: Any) -> int:
     if port == "emulator":
         from hardware_driver.emulator import KickerEmulator
 
-        emulator = KickerEmulator(motion_s=driver_config.emulator_motion_s)
+        emulator = KickerEmulator(motion_s=driver_config.emulator_motion_s,
+                                  watchdog_s=driver_config.emulator_watchdog_s,
+                                  motion_cap_s=driver_config.emulator_motion_cap_s)
         port = emulator.start()
         log.info("kicker: firmware emulator on %s", port)
     node = None

@@ -130,7 +130,7 @@ def test_driver_process_serves_a_trial_over_udpm(udpm_test_url, unique_prefix, r
     finally:
         node.close()
     stderr = proc.communicate(timeout=20)[1]
-    assert "kicker on /dev/pts/" in stderr and "LEXKICK 1" in stderr
+    assert "kicker on /dev/pts/" in stderr and "LEXKICK 2" in stderr
     assert "stopped: camera images:" in stderr
 
 

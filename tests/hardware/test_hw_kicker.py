@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from hardware_driver.emulator import Executed, Firmware, KickerEmulator
@@ -87,7 +89,7 @@ def test_firmware_kick_acks_then_reports_done_after_the_motion():
 
 def test_firmware_answers_a_resend_from_memory_without_acting_again():
     clock = Clock()
-    fw = Firmware(motion_s=0.5, clock=clock)
+    fw = Firmware(motion_s=0.5, watchdog_s=5.0, clock=clock)
     line = encode_line("K", 4, 100)
     fw.feed(line)
     assert replies(fw.feed(line)) == [Line("OK", 4)]          # still moving: OK again
@@ -115,7 +117,7 @@ def test_firmware_stop_aborts_the_running_motion():
     pytest.param(encode_line("R", 1, 4000, 10), "RANGE", id="radius-too-small"),
     pytest.param(encode_line("M", 1, 1, 2), "SYNTAX", id="move-missing-arg"),
     pytest.param(encode_line("K", 1, "fast"), "SYNTAX", id="not-a-number"),
-    pytest.param(encode_line("X", 1), "SYNTAX", id="unknown-verb"),
+    pytest.param(encode_line("Z", 1), "SYNTAX", id="unknown-verb"),
 ])
 def test_firmware_refuses_bad_commands(line, reason):
     fw = Firmware(clock=Clock())
@@ -133,7 +135,7 @@ def test_ping_clears_the_duplicate_memory():
     clock = Clock()
     fw = Firmware(motion_s=0.0, clock=clock)
     fw.feed(encode_line("K", 2, 100))
-    assert replies(fw.feed(encode_line("P", 1))) == [Line("OK", 1, ("LEXKICK", "1"))]
+    assert replies(fw.feed(encode_line("P", 1))) == [Line("OK", 1, ("LEXKICK", "2", "250", "15000", "READY"))]
     fw.feed(encode_line("K", 2, 100))
     assert [e.seq for e in fw.executed] == [2, 2]
 
@@ -167,7 +169,8 @@ def link_to(emu: KickerEmulator, **kw) -> KickerLink:
 def test_open_checks_the_firmware_version(emulator):
     link = link_to(emulator)
     try:
-        assert link.firmware == "LEXKICK 1"
+        assert link.firmware == "LEXKICK 2"
+        assert (link.watchdog_s, link.motion_cap_s, link.estopped) == (0.25, 15.0, False)
     finally:
         link.close()
     assert not link.is_open
@@ -207,13 +210,17 @@ def test_lost_ok_and_done_are_both_replayed_for_a_resend(emulator):
     assert [e.verb for e in emulator.firmware.executed] == ["K"]
 
 
-def test_a_lost_done_is_recovered_by_a_resend_after_the_motion_timeout(emulator):
-    link = link_to(emulator, motion_timeout_s=0.3)
+def test_a_lost_done_is_learnt_from_a_status_answer_not_waited_out(emulator):
+    """A dropped DONE: the next watchdog heartbeat's answer says the motion is done."""
+    link = link_to(emulator, motion_timeout_s=5.0)
     try:
         emulator.firmware.drop_replies(1, verb="DONE")
+        started = time.monotonic()
         link.kick(100)
-        assert link.stats["resends"] >= 1
-        assert link.stats["timeouts"] == 0
+        waited = time.monotonic() - started
+        assert link.stats["heartbeats"] >= 1
+        assert link.stats["resends"] == 0 and link.stats["timeouts"] == 0
+        assert waited < 5.0  # not the motion timeout
     finally:
         link.close()
     assert [e.verb for e in emulator.firmware.executed] == ["K"]
@@ -352,9 +359,11 @@ def test_the_documented_example_exchange_is_valid_protocol():
 
 def test_the_documented_exchange_is_what_the_firmware_does():
     clock = Clock()
-    fw = Firmware(motion_s=1.0, clock=clock)
+    fw = Firmware(motion_s=0.3, clock=clock)
     out = fw.feed(encode_line("P", 1)) + fw.feed(encode_line("K", 2, 100))
-    clock.now = 1.0
+    clock.now = 0.125
+    out += fw.feed(encode_line("H", 3))
+    clock.now = 0.3
     out += fw.poll()
     text = DOC.read_text()
     for line in out.decode("ascii").splitlines():
