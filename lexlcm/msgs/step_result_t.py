@@ -29,6 +29,8 @@ class step_result_t(object):
     """ Refused: trial_id is not the active trial. """
     STATUS_BAD_ACTION = 3
     """ Refused: action is not one of the action_t constants. """
+    STATUS_ESTOP = 4
+    """ Refused or cut short: the robot's emergency stop is latched (hardware driver); the trial has ended with REASON_ESTOP. """
 
     def __init__(self):
         self.utime = 0

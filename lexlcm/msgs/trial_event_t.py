@@ -45,6 +45,8 @@ class trial_event_t(object):
     """ The trial reached its step limit. """
     REASON_ABORTED = 4
     """ The trial was ended by END_TRIAL, RESET or SHUTDOWN. """
+    REASON_ESTOP = 5
+    """ The robot's emergency stop ended the trial (hardware driver; WORLD_CONTROL ESTOP or the robot's own button). """
 
     def __init__(self):
         self.utime = 0

@@ -32,6 +32,10 @@ class world_control_t(object):
     """ Remove all objects and forget any active trial; answered by TRIAL_EVENT RESET_DONE. """
     SHUTDOWN = 5
     """ Stop the world process; answered by TRIAL_EVENT SHUTTING_DOWN, then the process exits. """
+    ESTOP = 6
+    """ Emergency stop (the hardware driver: every motor off and latched in the firmware, across restarts, until CLEAR_ESTOP; a running action ends with STATUS_ESTOP); answered by TRIAL_EVENT RESET_DONE. Simulated worlds answer REFUSED. """
+    CLEAR_ESTOP = 7
+    """ The operator's explicit release of a latched emergency stop (never sent by the caregiver); answered by TRIAL_EVENT RESET_DONE, or REFUSED if the firmware keeps it latched. """
 
     def __init__(self):
         self.utime = 0
