@@ -48,8 +48,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from lexlcm.errors import ConfigError
 from lexlcm.plugins import REQUIRED, Param, check_value, suggest, validate_params
 
@@ -359,15 +357,12 @@ def load_objects(path: str | Path | None = None) -> ObjectSet:
     """
     path = DEFAULT_OBJECTS_PATH if path is None else Path(path)
     source = _display_name(path)
+    # bounded in size, encoding, depth and aliases, like a config (issue 22)
+    from lexlcm.config.loader import read_yaml_file
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as e:
-        raise ConfigError(f"cannot read object file: {e.strerror or e}", source=source) from e
-    try:
-        raw = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise ConfigError(f"invalid YAML: {problem}", source=source,
-                          line=None if mark is None else mark.line + 1) from e
+        raw = read_yaml_file(path, source, "YAML object file")
+    except ConfigError as e:
+        problem = "invalid YAML" if e.message.startswith("YAML") else "cannot read object file"
+        raise ConfigError(f"{problem}: {e.message}", source=source, line=e.line) from e
     return ObjectSet.from_dict(raw, source=source)

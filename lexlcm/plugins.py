@@ -33,6 +33,7 @@ import copy
 import difflib
 import importlib
 import math
+import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -98,12 +99,30 @@ def _type_ok(kind: type, value: Any) -> bool:
     return isinstance(value, kind)
 
 
+#: Characters of a value an error message echoes: a hostile value stays one short line.
+SHOWN_CHARS = 40
+_SHORT_REPR = reprlib.Repr()  # (keyword arguments only from Python 3.12)
+_SHORT_REPR.maxlevel = 3
+_SHORT_REPR.maxlist = _SHORT_REPR.maxtuple = _SHORT_REPR.maxdict = _SHORT_REPR.maxset = 6
+_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = SHOWN_CHARS
+
+
+def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for error messages that echo input.
+
+    Built by :mod:`reprlib`, which stops at a few items and levels, so a huge value
+    (a list of millions from a YAML alias) costs no more than a small one.
+    """
+    text = _SHORT_REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def check_value(spec: Param, value: Any, *, key_path: str, source: str | None) -> Any:
     """Validate one value against its spec and return it (ints widened to float)."""
     original = value
 
     def fail() -> ConfigError:
-        return ConfigError(f"expected {spec.describe()}, got {original!r}",
+        return ConfigError(f"expected {spec.describe()}, got {shown(original)}",
                            source=source, key_path=key_path)
 
     if value is None:
@@ -127,7 +146,7 @@ def check_value(spec: Param, value: Any, *, key_path: str, source: str | None) -
         items = []
         for i, v in enumerate(value):
             if not _type_ok(spec.item, v):
-                raise ConfigError(f"expected {spec.describe()}, item {i} is {v!r}",
+                raise ConfigError(f"expected {spec.describe()}, item {i} is {shown(v)}",
                                   source=source, key_path=key_path)
             items.append(float(v) if spec.item is float else v)
         value = items
@@ -157,7 +176,8 @@ def validate_params(params: Mapping[str, Param], raw: Mapping[str, Any], *,
     ``source`` names the file the values came from, or is a function from a key
     path to the file that key came from (merged configs)."""
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"expected a mapping, got {raw!r}", source=_source_at(source, key_path),
+        raise ConfigError(f"expected a mapping, got {shown(raw)}",
+                          source=_source_at(source, key_path),
                           key_path=key_path or None)
     prefix = f"{key_path}." if key_path else ""
     out: dict[str, Any] = {}
@@ -248,7 +268,8 @@ def lookup(kind: str, name: Any, *, key_path: str, source: str | None) -> type[P
         known = sorted(options)
         hint = suggest(name, known) if isinstance(name, str) else ""
         raise PluginError(
-            f"unknown {kind} plugin type {name!r}{hint} (registered: {', '.join(known) or 'none'})",
+            f"unknown {kind} plugin type {shown(name)}{hint} "
+            f"(registered: {', '.join(known) or 'none'})",
             source=source, key_path=f"{key_path}.type" if key_path else "type")
     return options[name]
 
@@ -260,7 +281,7 @@ def validate(kind: str, raw: Any, *, key_path: str, source: Source = None
     whole = source
     source = _source_at(whole, key_path)
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"expected a mapping with a 'type' key, got {raw!r}",
+        raise ConfigError(f"expected a mapping with a 'type' key, got {shown(raw)}",
                           source=source, key_path=key_path)
     if "type" not in raw:
         raise ConfigError(f"missing key 'type' (registered {kind} plugins: "
@@ -271,7 +292,7 @@ def validate(kind: str, raw: Any, *, key_path: str, source: Source = None
         try:
             importlib.import_module(str(module))
         except Exception as e:  # any failure in user code is a config error here
-            raise ConfigError(f"cannot import plugin module {module!r}: {e}",
+            raise ConfigError(f"cannot import plugin module {shown(module)}: {shown(str(e), 80)}",
                               source=source, key_path=f"{key_path}.import") from e
     cls = lookup(kind, raw["type"], key_path=key_path,
                  source=_source_at(whole, f"{key_path}.type"))

@@ -24,7 +24,7 @@ pytestmark = pytest.mark.timeout(120)
 
 
 def expected(path: Path) -> list[str]:
-    first = path.read_text().splitlines()[0]
+    first = path.read_bytes().split(b"\n")[0].decode()  # the rest may not be UTF-8
     assert first.startswith("# expect: "), f"{path.name}: first line must be '# expect: ...'"
     return [part.strip() for part in first[len("# expect: "):].split(" | ")]
 

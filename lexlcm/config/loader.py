@@ -21,6 +21,8 @@ from __future__ import annotations
 
 import copy
 import io
+import os
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -32,6 +34,15 @@ import yaml
 from lexlcm.errors import ConfigError
 
 DEFAULT_CONFIG_NAME = "default"
+#: Largest YAML file read (config, ``extends:``, object file), checked before reading:
+#: the shipped ones are a few kB; a 50 MB file would take minutes to parse.
+MAX_YAML_BYTES = 1 << 20
+#: Deepest nesting of mappings and lists in a YAML file (the shipped ones: 5).
+MAX_YAML_DEPTH = 64
+#: Most values a YAML file may hold with its aliases expanded (an alias bomb holds 10^9).
+MAX_YAML_VALUES = 100_000
+#: File names ``extends:`` accepts (besides the shipped configs' names).
+YAML_SUFFIXES = (".yaml", ".yml")
 
 
 def shipped_config_path(name: str = DEFAULT_CONFIG_NAME) -> Path:
@@ -96,24 +107,127 @@ def dump_yaml(data: Any) -> str:
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=100)
 
 
-def _read_yaml(path: Path, shown: str) -> Any:
+def read_yaml_file(path: Path, shown: str, what: str = "YAML file") -> Any:
+    """``yaml.safe_load`` of a file, in bounded time and memory, every failure one line.
+
+    Refused before parsing: what is not a regular file (a FIFO would block, ``/dev/zero``
+    never ends), files over :data:`MAX_YAML_BYTES`, text that is not UTF-8 (binary,
+    Latin-1, UTF-16). Refused after the event pass, before anything walks the value:
+    nesting deeper than :data:`MAX_YAML_DEPTH`, more than :data:`MAX_YAML_VALUES` values
+    with aliases expanded. The file's content is never quoted in the message.
+
+    Raises:
+        ConfigError: names ``shown`` and what was wrong.
+    """
     try:
-        text = path.read_text()
+        info = os.stat(path)
     except FileNotFoundError as e:
         raise ConfigError("no such file", source=shown) from e
-    except IsADirectoryError as e:
-        raise ConfigError("is a directory, not a YAML file", source=shown) from e
     except OSError as e:
         raise ConfigError(f"cannot read: {e.strerror}", source=shown) from e
+    if stat.S_ISDIR(info.st_mode):
+        raise ConfigError(f"is a directory, not a {what}", source=shown)
+    if not stat.S_ISREG(info.st_mode):
+        kind = "a FIFO" if stat.S_ISFIFO(info.st_mode) else \
+            "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else \
+            "not a regular file"
+        raise ConfigError(f"is {kind}, not a {what}", source=shown)
+    if info.st_size > MAX_YAML_BYTES:
+        raise ConfigError(f"{info.st_size} bytes: larger than a {what} may be "
+                          f"({MAX_YAML_BYTES} bytes)", source=shown)
     try:
-        return yaml.safe_load(io.StringIO(text))
+        with open(path, "rb") as f:
+            data = f.read(MAX_YAML_BYTES + 1)
+    except OSError as e:
+        raise ConfigError(f"cannot read: {e.strerror}", source=shown) from e
+    if len(data) > MAX_YAML_BYTES:
+        raise ConfigError(f"larger than a {what} may be ({MAX_YAML_BYTES} bytes)", source=shown)
+    text = _utf8_text(data, shown, what)
+    _check_shape(text, shown)
+    try:
+        value = yaml.safe_load(io.StringIO(text))
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
         problem = (e.problem or e.context or "invalid YAML").strip()
-        raise ConfigError(f"YAML syntax error: {problem}", source=shown,
+        raise ConfigError(f"YAML syntax error: {problem[:120]}", source=shown,
                           line=None if mark is None else mark.line + 1) from e
     except yaml.YAMLError as e:
-        raise ConfigError(f"YAML error: {e}", source=shown) from e
+        raise ConfigError(f"YAML error: {type(e).__name__}", source=shown) from e
+    _check_expanded_size(value, shown)
+    return value
+
+
+def _utf8_text(data: bytes, shown: str, what: str) -> str:
+    if data.startswith((b"\xff\xfe", b"\xfe\xff")) or _utf16_without_bom(data):
+        raise ConfigError(f"UTF-16 text, not a {what} in UTF-8 (save it as UTF-8)",
+                          source=shown)
+    if b"\x00" in data:
+        raise ConfigError(f"binary data (NUL bytes), not a {what}", source=shown)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}; "
+                          f"Latin-1? save it as UTF-8)", source=shown) from e
+
+
+def _utf16_without_bom(data: bytes) -> bool:
+    if b"\x00" not in data[:2]:
+        return False
+    for encoding in ("utf-16-le", "utf-16-be"):
+        try:
+            text = data.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+        if all(c.isprintable() or c in "\t\r\n" for c in text):
+            return True
+    return False
+
+
+def _check_shape(text: str, shown: str) -> None:
+    """Nesting depth from the parser's events (iterative: no recursion on deep input)."""
+    depth = 0
+    try:
+        for event in yaml.parse(io.StringIO(text), Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.CollectionStartEvent):
+                depth += 1
+                if depth > MAX_YAML_DEPTH:
+                    line = event.start_mark.line + 1 if event.start_mark else None
+                    raise ConfigError(f"nested more than {MAX_YAML_DEPTH} deep", source=shown,
+                                      line=line)
+            elif isinstance(event, yaml.CollectionEndEvent):
+                depth -= 1
+    except yaml.MarkedYAMLError as e:
+        mark = e.problem_mark or e.context_mark
+        problem = (e.problem or e.context or "invalid YAML").strip()
+        raise ConfigError(f"YAML syntax error: {problem[:120]}", source=shown,
+                          line=None if mark is None else mark.line + 1) from e
+    except yaml.YAMLError as e:
+        raise ConfigError(f"YAML error: {type(e).__name__}", source=shown) from e
+
+
+def _check_expanded_size(value: Any, shown: str) -> None:
+    """Count values as a walk would meet them (aliases expanded), without walking them."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[Any, bool]] = [(value, False)]
+    while stack:
+        node, children_done = stack.pop()
+        if not isinstance(node, (list, dict)) or id(node) in sizes and not children_done:
+            continue
+        children = list(node.keys()) + list(node.values()) if isinstance(node, dict) \
+            else node
+        if children_done:
+            total = 1 + sum(sizes.get(id(c), 1) for c in children)
+            sizes[id(node)] = total
+            if total > MAX_YAML_VALUES:
+                raise ConfigError(f"more than {MAX_YAML_VALUES} values with its aliases "
+                                  "expanded (an alias bomb?)", source=shown)
+            continue
+        stack.append((node, True))
+        stack.extend((c, False) for c in children if isinstance(c, (list, dict)))
+
+
+def _read_yaml(path: Path, shown: str) -> Any:
+    return read_yaml_file(path, shown, "YAML config")
 
 
 def _merge(base: dict, over: Mapping, origins: dict[str, str], source: str,
@@ -155,16 +269,27 @@ def _load_file(path: Path, shown: str, origins: dict[str, str], depth: int = 0) 
     if "extends" in raw:
         parent = raw.pop("extends")
         if not isinstance(parent, str):
-            raise ConfigError(f"expected a file name, got {parent!r}", source=shown,
+            raise ConfigError(f"expected a file name, got {_cut(parent)}", source=shown,
                               key_path="extends")
         if parent in shipped_config_names() and not (path.parent / parent).exists():
             parent_path = shipped_config_path(parent)
             parent_shown = f"<shipped {parent}.yaml>"
+        elif not parent.endswith(YAML_SUFFIXES):
+            # Not read: a file that is not YAML (/etc/shadow) must not be quoted back.
+            raise ConfigError(f"expected a .yaml or .yml file or a shipped config "
+                              f"({', '.join(shipped_config_names())}), got a file named "
+                              f"{_cut(parent)}", source=shown, key_path="extends")
         else:
             parent_path = (path.parent / parent).resolve()
             parent_shown = str(parent_path)
         base = _load_file(parent_path, parent_shown, origins, depth + 1)
     return _merge(base, raw, origins, shown)
+
+
+def _cut(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters (errors echo at most this much input)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def parse_override(text: str) -> tuple[str, Any]:

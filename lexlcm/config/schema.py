@@ -161,9 +161,10 @@ def validate_config(config) -> dict[str, Any]:
     source_of = config.origin
     for key in data:
         if key not in SECTIONS:
+            shown = str(key) if len(str(key)) <= 40 else str(key)[:37] + "..."
             raise ConfigError(f"unknown section{plugins.suggest(str(key), list(SECTIONS))} "
                               f"(known: {', '.join(SECTIONS)})", source=source_of(str(key)),
-                              key_path=str(key))
+                              key_path=shown)
     out: dict[str, Any] = {}
     for name, spec in SECTIONS.items():
         raw = data.get(name)
