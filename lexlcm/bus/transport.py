@@ -206,7 +206,8 @@ def decode_exact(msg_type: type, data: bytes,
                                  f"{msg_type.__name__}: {reader.remaining} trailing bytes "
                                  f"after {reader.pos} ({len(data)} bytes)")
     if check_values:
-        from lexlcm.bus.conversions import value_problem  # conversions imports the types
+        # imported here: conversions imports the message types, which import nothing of ours
+        from lexlcm.bus.conversions import value_problem
 
         problem = value_problem(msg)
         if problem:
