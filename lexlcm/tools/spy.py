@@ -845,12 +845,20 @@ class NodeList:
 
 
 def render_nodes(records: list[dict[str, Any]], *, title: str) -> list[str]:
-    """The node list as text: one line per node, then its counters as ``name: value``."""
+    """The node list as text: one line per node, then one line of counters per channel.
+
+    Counters are named ``CHANNEL:counter``; each channel's line reads
+    ``CAMERA: received 57, delivered 57, decode_errors 0``.
+    """
     lines = [f"{title}  {len(records)} nodes"]
     for r in records:
         lines.append(f"{r['prefix'] or '-'}  {r['node']}  pid {r['pid']}  {r['state']}  "
                      f"up {r['uptime_s']:.1f} s  last heartbeat {r['age_s']:.1f} s ago")
-        lines.extend(f"    {name}: {value}" for name, value in r["counters"].items())
+        by_channel: dict[str, list[str]] = {}
+        for name, value in r["counters"].items():
+            channel, _, counter = name.rpartition(":")
+            by_channel.setdefault(channel or "-", []).append(f"{counter} {value}")
+        lines.extend(f"    {channel}: {', '.join(items)}" for channel, items in by_channel.items())
     if not records:
         lines.append("(no heartbeats yet)")
     return lines
