@@ -25,6 +25,17 @@ kicker link calls :meth:`Driver.pump` whenever it waits, so frames and
 heartbeats keep flowing during a kick. SIGINT/SIGTERM stop the loop (or abort
 the running action, motors stopped), then the camera's ISO transmission is
 switched off and the serial port closed.
+
+Safety. LCM cannot hand the node a message while one of its handlers runs,
+so WORLD_CONTROL is also read by a :class:`ControlListener` (a second LCM
+instance on the same URL and prefix) at every frame of an action: RESET and
+SHUTDOWN stop the motors within one frame period, and ESTOP latches the
+firmware's emergency stop; the command itself is then answered as usual
+when the node's loop gets it. A latched e-stop (ESTOP, or the robot's own
+button) ends the trial with ``REASON_ESTOP``, answers actions with
+``STATUS_ESTOP`` and shows as the heartbeat state ``estop`` until
+CLEAR_ESTOP. The firmware's watchdog stops the robot by itself if this
+process dies (docs/hardware.md, "Safety rules").
 """
 
 from __future__ import annotations
@@ -46,7 +57,7 @@ from hardware_driver.geometry import (
     circle_move,
     displacement,
 )
-from hardware_driver.kicker import KickerLink
+from hardware_driver.kicker import KickerLink, KickerRefused
 from hardware_driver.tracking import ObjectWatch
 from lexlcm.bus.conversions import image_from_msg
 from lexlcm.bus.node import (
@@ -69,7 +80,7 @@ from lexlcm.msgs import (
 
 log = logging.getLogger(__name__)
 
-__all__ = ["NODE_NAME", "Driver", "main"]
+__all__ = ["NODE_NAME", "Driver", "ControlListener", "main"]
 
 #: The driver's name in heartbeats.
 NODE_NAME = "hardware_driver"
@@ -79,6 +90,42 @@ APPROACH_TOLERANCE_DEG = 2.0
 
 class _Interrupted(Exception):
     """Stop was requested (signal, SHUTDOWN) while an action or a start was running."""
+
+
+class _Aborted(Exception):
+    """A WORLD_CONTROL RESET, SHUTDOWN or ESTOP arrived while an action or a start was running."""
+
+    def __init__(self, command: world_control_t):
+        super().__init__(command.command)
+        self.command = command
+
+
+#: Commands that cut a running action short.
+ABORTING_COMMANDS = (world_control_t.RESET, world_control_t.SHUTDOWN, world_control_t.ESTOP)
+
+
+class ControlListener:
+    """WORLD_CONTROL read on an LCM instance of its own, so it can be polled inside a handler.
+
+    Args:
+        url, prefix: those of the driver's node.
+    """
+
+    def __init__(self, url: str | None, prefix: str):
+        self.node = Node(f"{NODE_NAME}_control", url=url, prefix=prefix,
+                         heartbeat_period_s=None)
+        self._queue: list[world_control_t] = []
+        self.node.subscribe(WORLD_CONTROL, world_control_t,
+                            lambda channel, msg: self._queue.append(msg))
+
+    def poll(self) -> list[world_control_t]:
+        """The commands that arrived since the last call (never waits)."""
+        self.node.spin_once(0.0)
+        commands, self._queue = self._queue, []
+        return commands
+
+    def close(self) -> None:
+        self.node.close()
 
 
 @dataclass
@@ -109,15 +156,18 @@ class Driver:
         kicker: the kicker link (not yet opened).
         config: the driver parameters.
         perception: the learner's perception plugin (finds the object in a frame).
+        control_listener: polled for WORLD_CONTROL while an action runs (None:
+            such commands wait until the action has ended).
     """
 
     def __init__(self, node: Node, camera: Camera, kicker: KickerLink, config: DriverConfig,
-                 perception: Any):
+                 perception: Any, control_listener: ControlListener | None = None):
         self.node = node
         self.camera = camera
         self.kicker = kicker
         self.config = config
         self.perception = perception
+        self.control_listener = control_listener
         self.sequencer = FrameSequencer(camera.frame_rate_hz)
         self.watch = ObjectWatch(lost_frames=config.lost_frames,
                                  settle_frames=config.settle_frames, settle_px=config.settle_px)
@@ -151,7 +201,10 @@ class Driver:
             HardwareError: either device is missing or does not answer.
         """
         firmware = self.kicker.open()
-        log.info("kicker on %s: %s", self.kicker.port, firmware)
+        log.info("kicker on %s: %s, watchdog %g s, motion cap %g s%s", self.kicker.port, firmware,
+                 self.kicker.watchdog_s, self.kicker.motion_cap_s,
+                 ", EMERGENCY STOP LATCHED (send CLEAR_ESTOP to release)"
+                 if self.kicker.estopped else "")
         self.camera.open()
         try:
             self.camera.start()
@@ -170,7 +223,7 @@ class Driver:
         """
         if not self._opened:
             raise HardwareError("the driver must be opened before run()")
-        self.node.state = "idle"
+        self.node.state = self._rest_state()
         while not self.node.stop_requested and not self._shutdown:
             self.pump()
             self.node.spin_once(0.0)
@@ -208,7 +261,14 @@ class Driver:
         out.update({f"ACTION:{k}": v for k, v in self.stats.items()
                     if k in ("actions", "kicks", "trials")})
         out.update({f"KICKER:{k}": v for k, v in self.kicker.stats.items()})
+        out["KICKER:estop"] = int(self.kicker.estopped)
         return out
+
+    def _rest_state(self) -> str:
+        """The heartbeat state between requests."""
+        if self.kicker.estopped:
+            return "estop"
+        return "in_trial" if self._trial is not None else "idle"
 
     # ------------------------------------------------------------------ frames
 
@@ -275,6 +335,10 @@ class Driver:
             self.node.publish_heartbeat()
         if self.node.stop_requested:
             raise _Interrupted()
+        if self.control_listener is not None:
+            for command in self.control_listener.poll():
+                if command.command in ABORTING_COMMANDS:
+                    raise _Aborted(command)
 
     def _idle(self) -> None:
         self.pump(perceive=True)
@@ -339,28 +403,77 @@ class Driver:
 
     # ------------------------------------------------------------------ handlers
 
-    def _guarded(self, work: Callable[[], Any], what: str) -> Any:
-        """Run a handler's work with the loop's services on; hardware failures stop the driver."""
+    def _guarded(self, work: Callable[[], Any], what: str,
+                 request: action_t | None = None) -> Any:
+        """Run a handler's work with the loop's services on; hardware failures stop the driver.
+
+        An e-stop (WORLD_CONTROL ESTOP during the work, or the firmware's
+        ``ERR ESTOP``) ends the trial; for an action (``request``) the reply
+        is its STATUS_ESTOP result.
+        """
         self._busy = True
         self._beat_at = self.node.clock()
         previous_state = self.node.state
         self.node.state = "acting" if what == "action" else previous_state
+        if self.control_listener is not None:
+            self.control_listener.poll()  # commands from before this one were the node's to answer
         try:
             return work()
         except _Interrupted:
             log.warning("stop requested during %s: motors stopped, no reply sent", what)
             self._stop_motors()
             return None
-        except HardwareError as e:
-            log.error("%s failed: %s", what, e)
-            self.fatal = e
+        except _Aborted as e:
+            if e.command.command == world_control_t.ESTOP:
+                log.warning("ESTOP during %s: emergency stop latched", what)
+                self._estop_motors()
+                return self._estopped(request)
+            log.warning("WORLD_CONTROL %d during %s: motors stopped, no reply sent",
+                        e.command.command, what)
             self._stop_motors()
-            self.node.stop()
             return None
+        except KickerRefused as e:
+            if e.reason != "ESTOP":
+                return self._fail(what, e)
+            log.warning("%s ended by the robot's emergency stop: %s", what, e)
+            return self._estopped(request)
+        except HardwareError as e:
+            return self._fail(what, e)
         finally:
             self._busy = False
             if self.node.state == "acting":
-                self.node.state = "in_trial" if self._trial is not None else "idle"
+                self.node.state = self._rest_state()
+
+    def _fail(self, what: str, e: HardwareError) -> None:
+        log.error("%s failed: %s", what, e)
+        self.fatal = e
+        self._stop_motors()
+        self.node.stop()
+
+    def _estop_motors(self) -> None:
+        try:
+            self.kicker.estop()
+        except HardwareError as e:
+            log.error("kicker on %s: e-stop failed: %s", self.kicker.port, e)
+
+    def _estopped(self, request: action_t | None) -> Any:
+        """End the active trial with REASON_ESTOP; an action's STATUS_ESTOP reply (+ END)."""
+        trial = self._trial
+        self.node.state = "estop"
+        if trial is not None:
+            trial.reason = trial_event_t.REASON_ESTOP
+            trial.last_frame_seq = self.last_frame_seq
+            self._finish(trial)
+            self.node.state = "estop"
+        if request is None:
+            return None
+        result = self._result(request, step_result_t.STATUS_ESTOP, trial)
+        replies: list[tuple[str, Any]] = [(STEP_RESULT, result)]
+        if trial is not None:
+            result.trial_done = True
+            result.done_reason = trial_event_t.REASON_ESTOP
+            replies.append((TRIAL_EVENT, self._end_event(trial)))
+        return replies
 
     def _stop_motors(self) -> None:
         if self.kicker.is_open and self.kicker.firmware is not None:
@@ -377,7 +490,9 @@ class Driver:
             return self._result(request, step_result_t.STATUS_WRONG_TRIAL, trial)
         if not 0 <= request.action < action_t.N_ACTIONS:
             return self._result(request, step_result_t.STATUS_BAD_ACTION, trial)
-        return self._guarded(lambda: self._perform(request, trial), "action")
+        if self.kicker.estopped:
+            return self._estopped(request)
+        return self._guarded(lambda: self._perform(request, trial), "action", request)
 
     def _locate(self, frames: int) -> tuple[tuple[float, float] | None, Any]:
         """Look at up to ``frames`` frames for the object; its floor point (or None)."""
@@ -452,10 +567,28 @@ class Driver:
     def _finish(self, trial: _Trial) -> None:
         self._last_trial = trial
         self._trial = None
-        self.node.state = "idle"
+        self.node.state = self._rest_state()
 
     def _on_control(self, command: world_control_t) -> Any:
         kind = command.command
+        if kind in (world_control_t.START_TRIAL, world_control_t.PRESENT) \
+                and self.kicker.estopped:
+            return self._refused(command, "the robot's emergency stop is latched: "
+                                          "CLEAR_ESTOP releases it")
+        if kind == world_control_t.ESTOP:
+            self._estop_motors()
+            self._estopped(None)
+            return self._event(trial_event_t.RESET_DONE, phase=command.phase,
+                               detail="emergency stop latched")
+        if kind == world_control_t.CLEAR_ESTOP:
+            try:
+                self.kicker.clear_estop()
+            except HardwareError as e:
+                return self._refused(command, f"the emergency stop stays latched: {e}")
+            self.node.state = self._rest_state()
+            log.warning("emergency stop released by WORLD_CONTROL CLEAR_ESTOP")
+            return self._event(trial_event_t.RESET_DONE, phase=command.phase,
+                               detail="emergency stop released")
         if kind == world_control_t.START_TRIAL:
             if self._trial is not None:
                 return self._refused(command, f"trial {self._trial.trial_id} is active; "
@@ -487,7 +620,7 @@ class Driver:
             self.action_replier.clear()
             self.control_replier.clear()  # this RESET's own answer is cached after we return
             self._stop_motors()
-            self.node.state = "idle"
+            self.node.state = self._rest_state()
             return self._event(trial_event_t.RESET_DONE, phase=command.phase)
         if kind == world_control_t.SHUTDOWN:
             self._trial = None
@@ -598,6 +731,7 @@ def main(args: Any) -> int:
         log.info("kicker: firmware emulator on %s", port)
     node = None
     driver = None
+    listener = None
     try:
         kicker = KickerLink(port, baud=driver_config.kicker_baud,
                             ack_timeout_s=driver_config.kicker_ack_timeout_s,
@@ -608,7 +742,8 @@ def main(args: Any) -> int:
                     heartbeat_period_s=lcm_section["heartbeat_period_s"])
         node.state = "starting"
         node.install_signal_handlers()
-        driver = Driver(node, camera, kicker, driver_config, perception)
+        listener = ControlListener(lcm_section["url"], lcm_section["prefix"])
+        driver = Driver(node, camera, kicker, driver_config, perception, listener)
         driver.open()
         driver.run()
     finally:
@@ -618,6 +753,8 @@ def main(args: Any) -> int:
         finally:
             if node is not None:
                 node.close()
+            if listener is not None:
+                listener.close()
             if emulator is not None:
                 emulator.stop()
     return 0
