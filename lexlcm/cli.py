@@ -181,6 +181,20 @@ def _add_log(p: argparse.ArgumentParser) -> None:
     _prefix_arg(frames)
 
 
+def _add_export(p: argparse.ArgumentParser) -> None:
+    p.add_argument("log", metavar="LOG", help="LCM log file")
+    p.add_argument("output", metavar="OUT.mcap", help="MCAP file to write (Foxglove opens it)")
+    p.add_argument("--channels", default=".*", help="regular expression of channels to export")
+    p.add_argument("--force", action="store_true", help="overwrite OUT.mcap")
+
+
+def _add_foxglove(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--url", default=None, help="LCM URL (default: $LCM_DEFAULT_URL or udpm ttl=0)")
+    p.add_argument("--host", default="127.0.0.1", help="address to serve on (default 127.0.0.1)")
+    p.add_argument("--port", type=int, default=8765, help="WebSocket port (default 8765; 0: any)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+
+
 def _add_pub(p: argparse.ArgumentParser) -> None:
     p.add_argument("channel", metavar="CHANNEL", help="channel to publish on (after --prefix)")
     p.add_argument("type", metavar="TYPE", help="message type, e.g. world_control_t")
@@ -278,6 +292,10 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
     "log": ("lexlcm.tools.loginfo:main", "summarise an LCM log (info) or write its camera "
             "frames as PNG (frames)", _add_log),
     "pub": ("lexlcm.tools.pub:main", "publish one typed message given as YAML", _add_pub),
+    "export": ("lexlcm.tools.foxglove_bridge:export_main", "write an LCM log as an MCAP file "
+               "for Foxglove (pip install lexlcm[foxglove])", _add_export),
+    "foxglove": ("lexlcm.tools.foxglove_bridge:serve_main", "serve the live bus to Foxglove on "
+                 "a WebSocket (pip install lexlcm[foxglove])", _add_foxglove),
     "plot": ("lexlcm.experiment.plots:main", "redraw the plots (Figs. 11-13) of a results directory", _add_plot),
     "report": ("lexlcm.experiment.report:main", "the criteria and success of many runs, per "
                "config and object set, as Markdown, JSON and a plot", _add_report),
