@@ -38,7 +38,8 @@ class Frame:
         pixels: ``(H, W, 3)`` uint8 RGB for ``rgb8``, ``(H, W, 2)`` uint8
             U Y0 V Y1 pairs for ``uyvy``.
         encoding: ``"rgb8"`` or ``"uyvy"``.
-        camera_utime: capture time on the camera's clock, microseconds.
+        camera_utime: capture time on the host's monotonic clock
+            (``time.monotonic``), microseconds, for every backend.
         frame_id: the source's own id of the frame (libdc1394: ring-buffer
             position; images: index in the sequence; v4l2: a counter).
         frames_behind: frames captured after this one and still waiting in the
@@ -96,6 +97,14 @@ class Camera(ABC):
     @abstractmethod
     def close(self) -> None:
         """Release the device (idempotent; stops first if needed)."""
+
+    def flush(self) -> int:
+        """Drop the frames already captured, so the next ``grab`` returns one taken after this call.
+
+        Returns the number dropped. A backend without a frame buffer it can
+        drain without blocking keeps this default, which drops nothing.
+        """
+        return 0
 
     def __enter__(self) -> "Camera":
         self.open()

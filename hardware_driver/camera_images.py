@@ -2,7 +2,7 @@
 
 Every file matching GLOB, in sorted name order, read with ``cv2.imread`` and
 paced at the configured frame rate; frames are ``rgb8`` and stamped with the
-sequence's own clock (one frame period per image).
+time each fell due on the (injected) monotonic clock, one frame period apart.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ class ImageSequenceCamera(Camera):
 
     Args:
         pattern: a glob (``recordings/run1/*.png``).
-        frame_rate_hz: delivery pace; the camera clock advances one period per image.
+        frame_rate_hz: delivery pace; image k is due k periods after ``start()``.
         loop: start again after the last image (else :class:`CameraExhausted`).
         width, height: resize frames to this size if they differ (None: keep).
         clock, sleep: monotonic seconds and a sleep function (injected by tests).
@@ -90,7 +90,7 @@ class ImageSequenceCamera(Camera):
                 # a looping replay decodes each file once
                 self._cache[index] = rgb
                 self._cached_bytes += rgb.nbytes
-        frame = Frame(rgb, "rgb8", camera_utime=round(self._count * period * 1e6),
+        frame = Frame(rgb, "rgb8", camera_utime=round(due * 1e6),
                       frame_id=index, frames_behind=behind)
         self._count += 1
         return frame
@@ -105,6 +105,16 @@ class ImageSequenceCamera(Camera):
                                         self.width, self.height))
         rgb.flags.writeable = False  # shared by every replay of this image
         return rgb
+
+    def flush(self) -> int:
+        """Skip the images that fell due before now (the next is the one due next)."""
+        if not self._running:
+            return 0
+        period = 1.0 / self.frame_rate_hz
+        due_now = int((self.clock() - self._t0) / period) + 1
+        skipped = max(0, due_now - self._count)
+        self._count += skipped
+        return skipped
 
     def stop(self) -> None:
         self._running = False

@@ -18,6 +18,7 @@ from hardware_driver.camera import Camera
 from hardware_driver.camera_firefly2 import FireFly2Camera
 from hardware_driver.camera_images import ImageSequenceCamera
 from hardware_driver.camera_v4l2 import V4L2Camera
+from hardware_driver.config import FEATURE_KEYS
 from lexlcm.errors import HardwareError
 
 __all__ = ["open_camera"]
@@ -58,6 +59,12 @@ def open_camera(source: str, config: Any) -> Camera:
         return FireFly2Camera(guid=guid, video_mode=config.video_mode,
                               frame_rate_hz=config.frame_rate_hz,
                               iso_speed_mbps=config.iso_speed_mbps,
-                              dma_buffers=config.dma_buffers)
+                              dma_buffers=config.dma_buffers,
+                              reset_on_open=config.reset_on_open,
+                              max_consecutive_errors=config.max_consecutive_errors,
+                              feature_mode=config.camera_feature_mode,
+                              features={name: getattr(config, key)
+                                        for key, name in FEATURE_KEYS.items()},
+                              bayer_pattern=config.bayer_pattern)
     raise HardwareError(f"unknown camera source {source!r} (known: firefly2, firefly2:GUID, "
                         f"images:GLOB, v4l2:N)")

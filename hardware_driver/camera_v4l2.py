@@ -64,8 +64,9 @@ class V4L2Camera(Camera):
         ok, bgr = self._capture.read()
         if not ok or bgr is None:
             return None
-        stamp_ms = self._capture.get(cv2.CAP_PROP_POS_MSEC)
-        utime = round(stamp_ms * 1000) if stamp_ms and stamp_ms > 0 else time.monotonic_ns() // 1000
+        # when read() returns, on the monotonic clock every backend uses (opencv's
+        # CAP_PROP_POS_MSEC is on a clock of the kernel's choosing)
+        utime = time.monotonic_ns() // 1000
         rgb = np.ascontiguousarray(fit_size(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
                                         self.width, self.height))
         frame = Frame(rgb, "rgb8", camera_utime=utime, frame_id=self._count)

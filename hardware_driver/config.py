@@ -21,14 +21,24 @@ from typing import Any
 
 from lexlcm.plugins import Param, validate_params
 
-__all__ = ["DRIVER_PARAMS", "DriverConfig", "VIDEO_MODES", "FRAME_RATES_HZ"]
+__all__ = ["DRIVER_PARAMS", "DriverConfig", "VIDEO_MODES", "FRAME_RATES_HZ", "BAYER_PATTERNS",
+           "FEATURE_KEYS"]
+
+#: ``driver:`` keys of the FireFly2's image features -> libdc1394 feature names.
+FEATURE_KEYS: dict[str, str] = {"camera_shutter": "shutter", "camera_gain": "gain",
+                                "camera_brightness": "brightness", "camera_gamma": "gamma",
+                                "camera_exposure": "exposure",
+                                "camera_white_balance": "white_balance"}
 
 #: FireFly2 video modes the driver can publish: name -> (libdc1394 mode, width, height, encoding).
 VIDEO_MODES: dict[str, tuple[int, int, int, str]] = {
     "320x240_yuv422": (65, 320, 240, "uyvy"),   # DC1394_VIDEO_MODE_320x240_YUV422, the paper's
     "640x480_yuv422": (67, 640, 480, "uyvy"),   # DC1394_VIDEO_MODE_640x480_YUV422
     "640x480_rgb8": (68, 640, 480, "rgb8"),     # DC1394_VIDEO_MODE_640x480_RGB8
+    "640x480_mono8": (69, 640, 480, "mono8"),   # DC1394_VIDEO_MODE_640x480_MONO8 (Y8, raw Bayer)
 }
+#: Bayer tile orders a ``mono8`` mode may carry ("" = a grey image).
+BAYER_PATTERNS: tuple[str, ...] = ("", "rggb", "gbrg", "grbg", "bggr")
 #: IIDC fixed frame rates (libdc1394's DC1394_FRAMERATE_1_875 = 32 ... _240 = 39).
 FRAME_RATES_HZ: tuple[float, ...] = (1.875, 3.75, 7.5, 15.0, 30.0, 60.0, 120.0, 240.0)
 
@@ -46,6 +56,28 @@ DRIVER_PARAMS: dict[str, Param] = {
                          low=2, high=64),
     "grab_timeout_s": Param(float, 2.0, "no frame for this long is a camera failure",
                             low=0.05, high=60.0),
+    "reset_on_open": Param(bool, False, "FireFly2: reset the IEEE 1394 bus before configuring "
+                           "the camera"),
+    "max_consecutive_errors": Param(int, 5, "FireFly2: failed dequeues or corrupt frames in a "
+                                    "row before the camera is reopened", low=1, high=1000),
+    "bayer_pattern": Param(str, "", "FireFly2 mono8 modes: the sensor's Bayer tile order "
+                           "(frames are debayered to rgb8); '' = a grey image",
+                           choices=BAYER_PATTERNS),
+    "camera_feature_mode": Param(str, "manual", "FireFly2 shutter, gain, white balance, "
+                                 "brightness, gamma, exposure: 'manual' (fixed, so the colours "
+                                 "do not drift) or 'auto'", choices=("manual", "auto")),
+    "camera_shutter": Param(int, None, "FireFly2 shutter, camera units; null: keep the "
+                            "camera's value (fixed in manual mode)", low=0, nullable=True),
+    "camera_gain": Param(int, None, "FireFly2 gain, camera units; null: keep", low=0,
+                         nullable=True),
+    "camera_brightness": Param(int, None, "FireFly2 brightness, camera units; null: keep",
+                               low=0, nullable=True),
+    "camera_gamma": Param(int, None, "FireFly2 gamma, camera units; null: keep", low=0,
+                          nullable=True),
+    "camera_exposure": Param(int, None, "FireFly2 auto-exposure reference, camera units; "
+                             "null: keep", low=0, nullable=True),
+    "camera_white_balance": Param(list, None, "FireFly2 white balance [u_b, v_r], camera "
+                                  "units; null: keep", item=int, nullable=True),
     "images_loop": Param(bool, True, "images: start the sequence again after its last image"),
     "image_width": Param(int, 320, "width of images: and v4l2: frames (resized if different)",
                          low=16, high=4096),

@@ -18,7 +18,8 @@ from typing import Any
 from lexlcm.errors import HardwareError
 
 __all__ = ["LIBRARY_NAMES", "load_library", "enumerate_cameras", "error_text",
-           "enumerate_guids", "VideoFrame", "CameraStruct", "CameraId", "CameraList"]
+           "enumerate_guids", "VideoFrame", "CameraStruct", "CameraId", "CameraList",
+           "VideoModes", "FrameRates", "FEATURES", "COLOR_FILTERS"]
 
 #: Names tried in order by :func:`load_library`.
 LIBRARY_NAMES: tuple[str, ...] = ("libdc1394.so.25", "libdc1394.so")
@@ -34,6 +35,16 @@ DC1394_CAPTURE_POLICY_POLL = 673       # DC1394_CAPTURE_POLICY_WAIT = 672
 DC1394_CAPTURE_FLAGS_DEFAULT = 0x00000004
 DC1394_BYTE_ORDER_UYVY, DC1394_BYTE_ORDER_YUYV = 800, 801
 DC1394_VIDEO_MODE_FORMAT7_NUM = 8
+DC1394_VIDEO_MODE_NUM = 32             # 160x120_YUV444 (64) .. FORMAT7_7 (95)
+DC1394_FRAMERATE_NUM = 8
+DC1394_TRUE = 1
+# --- control.h: features and their modes
+DC1394_FEATURE_MODE_MANUAL, DC1394_FEATURE_MODE_AUTO = 736, 737
+#: The image features the driver sets (``driver.camera_features`` keys) -> dc1394feature_t.
+FEATURES: dict[str, int] = {"brightness": 416, "exposure": 417, "white_balance": 419,
+                            "gamma": 422, "shutter": 423, "gain": 424}
+#: Bayer tile orders (``driver.bayer_pattern``) -> dc1394color_filter_t.
+COLOR_FILTERS: dict[str, int] = {"rggb": 512, "gbrg": 513, "grbg": 514, "bggr": 515}
 
 
 class CameraId(ctypes.Structure):
@@ -79,6 +90,18 @@ class CameraStruct(ctypes.Structure):
         ("max_mem_channel", ctypes.c_int),
         ("flags", ctypes.c_uint32),
     ]
+
+
+class VideoModes(ctypes.Structure):
+    """``dc1394video_modes_t``."""
+
+    _fields_ = [("num", ctypes.c_uint32), ("modes", ctypes.c_int * DC1394_VIDEO_MODE_NUM)]
+
+
+class FrameRates(ctypes.Structure):
+    """``dc1394framerates_t``."""
+
+    _fields_ = [("num", ctypes.c_uint32), ("framerates", ctypes.c_int * DC1394_FRAMERATE_NUM)]
 
 
 class VideoFrame(ctypes.Structure):
@@ -131,6 +154,17 @@ def _prototype(lib: Any) -> Any:
         "dc1394_capture_enqueue": ([cam, ctypes.POINTER(VideoFrame)], c_int),
         "dc1394_video_set_transmission": ([cam, c_int], c_int),
         "dc1394_error_get_string": ([c_int], ctypes.c_char_p),
+        "dc1394_reset_bus": ([cam], c_int),
+        "dc1394_capture_is_frame_corrupt": ([cam, ctypes.POINTER(VideoFrame)], c_int),
+        "dc1394_video_get_supported_modes": ([cam, ctypes.POINTER(VideoModes)], c_int),
+        "dc1394_video_get_supported_framerates": ([cam, c_int, ctypes.POINTER(FrameRates)],
+                                                  c_int),
+        "dc1394_feature_set_mode": ([cam, c_int, c_int], c_int),
+        "dc1394_feature_set_value": ([cam, c_int, u32], c_int),
+        "dc1394_feature_get_value": ([cam, c_int, ctypes.POINTER(u32)], c_int),
+        "dc1394_feature_whitebalance_set_value": ([cam, u32, u32], c_int),
+        "dc1394_feature_whitebalance_get_value": ([cam, ctypes.POINTER(u32),
+                                                   ctypes.POINTER(u32)], c_int),
     }
     for name, (argtypes, restype) in table.items():
         function = getattr(lib, name)

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -174,7 +175,8 @@ class Driver:
         #: frame_seq of the last frame published (or about to be, for a held frame).
         self.last_frame_seq = -1
         self.stats = {"frames": 0, "frames_lost": 0, "max_frames_behind": 0, "actions": 0,
-                      "kicks": 0, "trials": 0}
+                      "kicks": 0, "trials": 0, "latency_us": 0, "max_latency_us": 0,
+                      "frames_flushed": 0}
         self._trial: _Trial | None = None
         self._last_trial: _Trial | None = None
         self._event_seq = 0
@@ -257,7 +259,8 @@ class Driver:
         return self._trial is not None
 
     def _counters(self) -> dict[str, int]:
-        out = {f"CAMERA:{k}": v for k, v in self.stats.items() if k.startswith(("frames", "max"))}
+        out = {f"CAMERA:{k}": v for k, v in self.stats.items()
+               if k.startswith(("frames", "max", "latency"))}
         out.update({f"ACTION:{k}": v for k, v in self.stats.items()
                     if k in ("actions", "kicks", "trials")})
         out.update({f"KICKER:{k}": v for k, v in self.kicker.stats.items()})
@@ -313,6 +316,10 @@ class Driver:
         self.stats["frames_lost"] = self.sequencer.lost
         self.stats["max_frames_behind"] = max(self.stats["max_frames_behind"],
                                               frame.frames_behind)
+        # capture latency: camera_utime is on the monotonic clock for every backend
+        latency_us = max(0, time.monotonic_ns() // 1000 - frame.camera_utime)
+        self.stats["latency_us"] = latency_us
+        self.stats["max_latency_us"] = max(self.stats["max_latency_us"], latency_us)
         trial_id = self._trial.trial_id if self._trial is not None else -1
         msg = frame_to_msg(frame, frame_seq=seq, trial_id=trial_id)
         self.last_frame_seq = seq
@@ -517,6 +524,8 @@ class Driver:
                 else c.circle_angle_deg
             self.kicker.circle(angle, c.working_distance_m, idle=self._idle)
             move = circle_move(c.working_distance_m, angle)
+        # the frames "after the action" are those captured after it ended
+        self.stats["frames_flushed"] += self.camera.flush()
         # wait until the object is at rest or lost (section 3.2.3: reward from its displacement)
         self.watch.restart()
         deadline = self.node.clock() + c.settle_max_s

@@ -56,8 +56,8 @@ def test_images_come_in_sorted_order_as_rgb(image_dir):
     frames = [camera.grab(1.0) for _ in range(3)]
     assert [tuple(f.pixels[0, 0]) for f in frames] == [(200, 0, 0), (0, 200, 0), (0, 0, 200)]
     assert [f.frame_id for f in frames] == [0, 1, 2]
-    # the sequence's own clock: one period (100 ms at 10 Hz) per image
-    assert [f.camera_utime for f in frames] == [0, 100_000, 200_000]
+    # when each fell due on the monotonic clock (100.0 s at start), 100 ms apart at 10 Hz
+    assert [f.camera_utime for f in frames] == [100_000_000, 100_100_000, 100_200_000]
     assert all(f.encoding == "rgb8" and f.pixels.shape == (24, 32, 3) for f in frames)
 
 
@@ -91,7 +91,17 @@ def test_the_sequence_loops(image_dir):
     camera = sequence(image_dir, fake, loop=True)
     frames = [camera.grab(1.0) for _ in range(4)]
     assert [f.frame_id for f in frames] == [0, 1, 2, 0]
-    assert frames[3].camera_utime == 300_000  # the clock keeps going
+    assert frames[3].camera_utime == 100_300_000  # the clock keeps going
+
+
+def test_flush_skips_the_images_that_fell_due_meanwhile(image_dir):
+    fake = FakeTime()
+    camera = sequence(image_dir, fake, loop=True)
+    camera.grab(1.0)                        # image 0, due at 100.0
+    fake.now += 0.25                        # images 1 and 2 fell due meanwhile (100.1, 100.2)
+    assert camera.flush() == 2
+    frame = camera.grab(1.0)
+    assert (frame.frame_id, frame.camera_utime) == (0, 100_300_000)  # the next one, looped
 
 
 def test_without_loop_the_end_is_an_error(image_dir):

@@ -11,6 +11,7 @@ from __future__ import annotations
 import ctypes
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -167,10 +168,12 @@ def test_frames_are_copied_without_row_padding():
                  5, 6, 7, 8, 99, 99])
     frame, _keep = _fake_frame(raw, width=2, height=2, stride=6,
                                byte_order=dc1394.DC1394_BYTE_ORDER_UYVY)
+    wall_to_monotonic_us = time.monotonic_ns() // 1000 - time.time_ns() // 1000
     copied = FireFly2Camera()._copy(frame)
     assert copied.pixels.tolist() == [[[1, 2], [3, 4]], [[5, 6], [7, 8]]]
-    assert (copied.camera_utime, copied.frame_id, copied.frames_behind) == \
-        (1_700_000_000_123_456, 5, 2)
+    assert (copied.frame_id, copied.frames_behind) == (5, 2)
+    # the 1394 stack's wall-clock stamp, moved onto the monotonic clock
+    assert abs(copied.camera_utime - (1_700_000_000_123_456 + wall_to_monotonic_us)) < 100_000
     assert copied.encoding == "uyvy"
 
 

@@ -367,5 +367,5 @@ def test_the_images_camera_publishes_the_recorded_frames_in_order(tmp_path, emul
     assert [m.data[0] for m in received[:6]] == [30, 90, 150, 210, 30, 90]  # R of pixel 0
     assert all((m.encoding, m.width, m.height, m.trial_id) == ("rgb8", 32, 24, -1)
                for m in received)
-    # camera_utime: the sequence's clock, 5 ms a frame at 200 Hz
-    assert [m.camera_utime for m in received[:3]] == [0, 5000, 10000]
+    # camera_utime: when each fell due on the monotonic clock, 5 ms a frame at 200 Hz
+    assert [m.camera_utime - received[0].camera_utime for m in received[:3]] == [0, 5000, 10000]
