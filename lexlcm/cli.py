@@ -159,6 +159,12 @@ def _add_replay(p: argparse.ArgumentParser) -> None:
                    help="regular expression of channels to play (under the log's run prefix "
                         "when the log holds one run)")
     _prefix_arg(p)
+    p.add_argument("--as-world", action="store_true",
+                   help="re-run a fresh learner against the recorded run (its trials, labels "
+                        "and queries) and print the divergences; exit 1 if any")
+    p.add_argument("--config", default=None, metavar="FILE",
+                   help="with --as-world: the recorded run's config (default: config.yaml "
+                        "next to the log)")
 
 
 def _add_log(p: argparse.ArgumentParser) -> None:
@@ -287,8 +293,8 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
             "or echo one", _add_spy),
     "record": ("lexlcm.tools.logtools:record_main", "record channels to a standard LCM log",
                _add_record),
-    "replay": ("lexlcm.tools.logtools:replay_main", "play an LCM log back onto the bus",
-               _add_replay),
+    "replay": ("lexlcm.nodes.replay_world:replay_main", "play an LCM log back onto the bus, "
+               "or (--as-world) re-run a learner against a recorded run", _add_replay),
     "log": ("lexlcm.tools.loginfo:main", "summarise an LCM log (info) or write its camera "
             "frames as PNG (frames)", _add_log),
     "pub": ("lexlcm.tools.pub:main", "publish one typed message given as YAML", _add_pub),

@@ -21,7 +21,7 @@ experiment:
   phase1_trials: 8
   phase1_blocks: [2]
   phase2_repetitions: 1
-  phase3_trials: 0
+  phase3_trials: 1
   test_images_per_object: 1
 """
 
@@ -67,3 +67,35 @@ def test_a_different_seed_diverges_from_the_recording(recorded_run):
                                                       heartbeat_period_s=None))
     replay_trials(trials, learner)
     assert world.divergences + world.exhausted > 0
+
+
+@pytest.mark.udpm
+def test_replay_as_world_command_reproduces_trials_labels_and_answers(recorded_run, tmp_path):
+    """`lexlcm replay --as-world LOG`: the recorded learner's actions, modules and answers
+    come out again, and so its labelling success; another seed is reported as divergent."""
+    log = recorded_run / "run.lcmlog"
+    proc = subprocess.run([sys.executable, "-m", "lexlcm", "replay", "--as-world", str(log)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stdout.splitlines()
+    recorded = [e for e in read_events(recorded_run / "events.jsonl") if e["event"] == "trial"]
+    assert lines[0] == f"trials {len(recorded)}: 0 actions and 0 modules differ " \
+                       f"(0 actions beyond the recording)"
+    labels = [e for e in read_events(recorded_run / "events.jsonl") if e["event"] == "label"]
+    assert lines[1].startswith(f"labels {len(labels)}, queries ")
+    assert int(lines[1].split("queries ")[1].split(":")[0]) > 0
+    assert ": 0 answers differ (0 queries without pixels left out)" in lines[1]
+    recorded_success, replayed_success = (float(x.split()[-1]) for x in
+                                          lines[2].split(": ", 1)[1].split(", "))
+    assert recorded_success == replayed_success
+    assert lines[-1] == "divergences: 0"
+    other = tmp_path / "seed6.yaml"
+    text = (recorded_run / "config.yaml").read_text()
+    assert "\nseed: " in "\n" + text
+    other.write_text("\n".join("seed: 6" if line.startswith("seed:") else line
+                               for line in text.splitlines()) + "\n")
+    diverged = subprocess.run([sys.executable, "-m", "lexlcm", "replay", "--as-world", str(log),
+                               "--config", str(other)], capture_output=True, text=True,
+                              timeout=300)
+    assert diverged.returncode == 1, diverged.stdout + diverged.stderr
+    assert diverged.stdout.splitlines()[-1] != "divergences: 0"
