@@ -29,9 +29,11 @@ such in ``docs/security.md``.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import difflib
 import importlib
+import importlib.util
 import math
 import reprlib
 from collections.abc import Mapping
@@ -113,7 +115,7 @@ def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
     Built by :mod:`reprlib`, which stops at a few items and levels, so a huge value
     (a list of millions from a YAML alias) costs no more than a small one.
     """
-    text = _SHORT_REPR.repr(value)
+    text = repr(value[: limit + 1]) if isinstance(value, str) else _SHORT_REPR.repr(value)
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
@@ -274,6 +276,23 @@ def lookup(kind: str, name: Any, *, key_path: str, source: str | None) -> type[P
     return options[name]
 
 
+_imports_run = True
+
+
+@contextlib.contextmanager
+def imports_not_run():
+    """Within it, a section's ``import:`` is not run (``config check``, ``config show``).
+
+    The module is only looked for; a plugin type that it would register is not checked.
+    """
+    global _imports_run
+    before, _imports_run = _imports_run, False
+    try:
+        yield
+    finally:
+        _imports_run = before
+
+
 def validate(kind: str, raw: Any, *, key_path: str, source: Source = None
              ) -> dict[str, Any]:
     """Check a plugin section without building it; return ``{type, **params}`` with
@@ -289,11 +308,25 @@ def validate(kind: str, raw: Any, *, key_path: str, source: Source = None
                           source=source, key_path=f"{key_path}.type")
     if "import" in raw:
         module = raw["import"]
-        try:
-            importlib.import_module(str(module))
-        except Exception as e:  # any failure in user code is a config error here
-            raise ConfigError(f"cannot import plugin module {shown(module)}: {shown(str(e), 80)}",
-                              source=source, key_path=f"{key_path}.import") from e
+        if not _imports_run:
+            # checked for existence only (its top-level package is found, not run)
+            top = str(module).partition(".")[0]
+            try:
+                found = bool(top) and importlib.util.find_spec(top) is not None
+            except (ImportError, ValueError):
+                found = False
+            if not found:
+                raise ConfigError(f"cannot import plugin module {shown(module)}: not found",
+                                  source=source, key_path=f"{key_path}.import")
+            if raw["type"] not in registered(kind):
+                return dict(raw)  # its parameters are checked where the module is imported
+        else:
+            try:
+                importlib.import_module(str(module))
+            except Exception as e:  # any failure in user code is a config error here
+                raise ConfigError(f"cannot import plugin module {shown(module)}: "
+                                  f"{shown(str(e), 80)}", source=source,
+                                  key_path=f"{key_path}.import") from e
     cls = lookup(kind, raw["type"], key_path=key_path,
                  source=_source_at(whole, f"{key_path}.type"))
     values = validate_params(cls.params, raw, key_path=key_path, source=whole,

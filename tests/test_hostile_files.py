@@ -130,3 +130,130 @@ def test_an_echoed_value_is_cut_to_a_few_dozen_characters(tmp_path):
     path.write_text("extends: default\nexperiment: {training_objects: [" +
                     ", ".join(["x" * 50] * 3000) + "]}\n")
     refused(path, "experiment.training_objects")
+
+
+# ---------------------------------------------------------------- item 9: the command line
+@pytest.mark.parametrize("seeds, fragment", [
+    ("0-100000000000", "more than 10000 seeds"),
+    ("0-5000,6000-12000", "more than 10000 seeds"),
+    ("1,x", "expected seeds like 0-9"),
+], ids=["huge-range", "two-ranges", "not-a-number"])
+def test_seeds_are_bounded_before_a_range_is_expanded(seeds, fragment):
+    """Item 9: --seeds 0-100000000000 ended in a MemoryError."""
+    from lexlcm.experiment.run import parse_seeds
+
+    with pytest.raises(ConfigError, match=fragment):
+        parse_seeds(seeds)
+    assert parse_seeds("0-9999") == list(range(10_000))
+
+
+def test_out_must_be_a_directory_that_can_be_made(tmp_path):
+    """Item 9: --out an existing file, a path under a file or under /proc gave tracebacks."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    for out, fragment in ((a_file, "is a file, not a directory"),
+                          (a_file / "sub", f"{a_file} is a file"),
+                          (Path("/proc/lexlcm-results"), "under /proc"),
+                          (Path("/sys/x"), "under /sys")):
+        one_line(lexlcm("run", "--out", str(out), "--quiet", timeout=30), "run", "--out",
+                 fragment)
+    one_line(lexlcm("run", "--seeds", "0-100000000000", "--out", str(tmp_path / "s"),
+                    timeout=30), "run", "--seeds", "more than 10000 seeds")
+
+
+# ---------------------------------------------------------------- item 10: warnings
+def test_carpet_coloured_objects_and_shared_labels_are_warned_not_refused(tmp_path):
+    """Item 10: warn for an object coloured like the carpet and for two objects of one label."""
+    from lexlcm.config.schema import config_warnings
+
+    objects = (REPO / "bullet_world" / "objects" / "default.yaml").read_text()
+    assert "[0.15, 0.25, 0.85]" in objects  # the cylinder's side, turned carpet green below
+    (tmp_path / "objects.yaml").write_text(objects.replace("[0.15, 0.25, 0.85]",
+                                                           "[0.18, 0.52, 0.22]"))
+    config = tmp_path / "c.yaml"
+    config.write_text(f"extends: default\nworld: {{objects: {tmp_path / 'objects.yaml'}}}\n"
+                      "experiment: {training_objects: [ball, new_ball, cylinder]}\n")
+    warnings = config_warnings(load_config(config))
+    assert any("cylinder.colors.side" in w and "carpet_color" in w for w in warnings), warnings
+    assert any("ball, new_ball all have the label 'ball'" in w for w in warnings), warnings
+    assert config_warnings(load_config(None)) == []
+    proc = lexlcm("config", "check", str(config))
+    assert proc.returncode == 0 and proc.stdout.strip().endswith(": ok")
+    assert proc.stderr.count("lexlcm config: warning: ") == 2, proc.stderr
+
+
+def test_the_longest_channel_name_is_the_one_the_prefix_check_assumes():
+    from lexlcm.bus import node
+    from lexlcm.config.schema import LONGEST_CHANNEL_CHARS
+
+    names = [v for k, v in vars(node).items() if k.isupper() and isinstance(v, str)
+             and v.isupper() and "_" in v or k in ("CAMERA", "ACTION", "LABEL", "HEARTBEAT")]
+    assert max(len(n) for n in names) == LONGEST_CHANNEL_CHARS
+
+
+# ---------------------------------------------------------------- item 12: import:
+@pytest.fixture
+def importing_config(tmp_path):
+    """A config whose association section imports a module that leaves a mark."""
+    mark = tmp_path / "imported"
+    (tmp_path / "marking_module.py").write_text(
+        f"import sys\nopen({str(mark)!r}, 'a').write('x')\n"
+        "print('MODULE RAN', file=sys.stderr)\n")
+    config = tmp_path / "imports.yaml"
+    config.write_text("extends: default\nlearner:\n"
+                      "  association: {type: hebbian, import: marking_module}\n")
+    return config, mark
+
+
+def with_path(tmp: Path, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(tmp))
+    return subprocess.run([sys.executable, "-m", "lexlcm", *args], capture_output=True,
+                          text=True, timeout=60, cwd=REPO, env=env, check=False)
+
+
+def test_config_check_and_show_do_not_run_an_import(importing_config):
+    """Item 12: `import:` ran the named module during config check and config show."""
+    config, mark = importing_config
+    for action in ("check", "show"):
+        proc = with_path(config.parent, "config", action, str(config))
+        assert proc.returncode == 0, proc.stderr
+        assert "MODULE RAN" not in proc.stderr
+    assert not mark.exists()
+    assert "import: marking_module" in proc.stdout
+
+
+def test_run_warns_before_the_import_runs(importing_config, tmp_path):
+    config, mark = importing_config
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")  # --out refused: the run stops after the config is loaded
+    proc = with_path(config.parent, "run", str(config), "--out", str(a_file), "--quiet")
+    assert proc.returncode == 2
+    lines = proc.stderr.splitlines()
+    warning = next(i for i, line in enumerate(lines) if "imports 'marking_module'" in line)
+    assert warning < lines.index("MODULE RAN"), lines
+
+
+# ---------------------------------------------------------------- item 13: the TTL
+@pytest.mark.parametrize("url, ttl", [
+    ("udpm://239.255.76.67:7667?ttl=0", 0),
+    ("udpm://239.255.76.67:7667?ttl=1", 1),
+    ("udpm://239.255.76.67:7667?ttl=0x1", 1),
+    ("udpm://239.255.76.67:7667?ttl=+1", 1),
+    ("udpm://239.255.76.67:7667?ttl=0&ttl=1", 1),
+    ("udpm://239.255.76.67:7667?ttl=1&ttl=0", 0),
+    ("udpm://239.255.76.67:7667?ttl=010", 8),  # octal, as strtol(.., 0) reads it
+    ("udpm://239.255.76.67:7667?ttl=257", 1),  # into a uint8_t
+    ("udpm://239.255.76.67:7667?ttl=-1", 255),
+    ("udpm://239.255.76.67:7667?ttl=%201", 0),  # no digits read: the default
+    ("udpm://239.255.76.67:7667?ttl= 2abc", 2),
+    ("udpm://239.255.76.67:7667?recv_buf_size=2097152", 0),
+], ids=lambda v: str(v))
+def test_the_ttl_is_read_as_lcm_reads_it(url, ttl):
+    """Item 13: the TTL warning missed ttl=0x1, ttl=+1 and ttl=0&ttl=1 (all TTL 1 to LCM)."""
+    from lexlcm.bus.transport import udpm_ttl
+    from lexlcm.config.loader import load_config as load
+    from lexlcm.experiment.run import security_notes
+
+    assert udpm_ttl(url) == ttl
+    notes = security_notes(load(None, [f"lcm.url={url}"]))
+    assert any("leaves this host" in n for n in notes) == (ttl > 0)

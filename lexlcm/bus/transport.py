@@ -59,6 +59,53 @@ def resolve_url(url: str | None = None, *, environ: Mapping[str, str] | None = N
     return from_env if from_env else DEFAULT_URL
 
 
+def url_options(url: str) -> dict[str, str]:
+    """The ``?key=value&...`` options of an LCM URL as LCM reads them: a key given twice
+    takes its last value (LCM keeps them in a hash table, the later insert wins)."""
+    _, _, query = url.partition("?")
+    options: dict[str, str] = {}
+    for item in query.split("&"):
+        key, sep, value = item.partition("=")
+        if key and sep:
+            options[key] = value
+    return options
+
+
+def _c_strtol(text: str) -> int | None:
+    """C's ``strtol(text, &end, 0)``: leading space, a sign, ``0x`` hex or ``0`` octal,
+    digits up to the first that does not fit; None when no digit was read."""
+    text = text.lstrip(" \t\n\r\f\v")
+    sign = -1 if text[:1] == "-" else 1
+    text = text[1:] if text[:1] in "+-" else text
+    base = 10
+    if text[:2].lower() == "0x" and text[2:3] and text[2:3] in "0123456789abcdefABCDEF":
+        base, text = 16, text[2:]
+    elif text[:1] == "0":
+        base = 8
+    digits = ""
+    for c in text:
+        if c.isascii() and c.isalnum() and int(c, 36) < base:
+            digits += c
+        else:
+            break
+    if not digits:
+        return None
+    value = sign * int(digits, base)
+    return max(-(2**63), min(2**63 - 1, value))  # strtol saturates at LONG_MIN/LONG_MAX
+
+
+def udpm_ttl(url: str) -> int:
+    """The multicast TTL LCM's udpm provider uses for ``url`` (0: the host only).
+
+    LCM reads ``ttl`` with ``strtol(value, NULL, 0)`` into a ``uint8_t``, so ``ttl=0x1``,
+    ``ttl=+1``, ``ttl=257`` and ``ttl=0&ttl=1`` all mean 1; a value with no digits leaves
+    the default 0.
+    """
+    value = url_options(url).get("ttl")
+    parsed = None if value is None else _c_strtol(value)
+    return 0 if parsed is None else parsed % 256
+
+
 def open_lcm(url: str) -> Any:
     """Open an ``lcm.LCM`` instance for ``url``.
 

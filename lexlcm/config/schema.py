@@ -15,6 +15,7 @@ Top-level sections:
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -179,7 +180,91 @@ def validate_config(config) -> dict[str, Any]:
             params = spec if isinstance(spec, dict) else _external_spec(spec)
             out[name] = _validate_section(params, raw or {}, name, source_of)
     _check_object_references(out, source_of)
+    _check_relations(out, source_of)
     return out
+
+
+#: LCM refuses channel names longer than this (``LCM_MAX_CHANNEL_NAME_LENGTH``).
+LCM_MAX_CHANNEL_CHARS = 63
+#: The longest channel name of :mod:`lexlcm.bus.node` (``LEARNER_STATUS``), without prefix.
+LONGEST_CHANNEL_CHARS = 14
+#: An object whose colour is this close to the carpet's (largest of |dr|, |dg|, |db|)
+#: can hardly be told from it by colour (the learner finds objects as non-carpet pixels).
+CARPET_LIKE = 0.08
+
+
+def _check_relations(data: dict[str, Any], source_of) -> None:
+    """Values that are each in range but cannot work together (issue 22, item 10).
+
+    Checked with the rest, so that ``config check`` and ``lexlcm run`` refuse them before
+    any process starts (they made the caregiver or the world fail once running).
+    """
+    def fail(key_path: str, message: str) -> None:
+        raise ConfigError(message, source=source_of(key_path.partition("[")[0]),
+                          key_path=key_path)
+
+    exp = data["experiment"]
+    if not exp["training_objects"] and (exp["phase1_trials"] or exp["phase2_repetitions"]):
+        fail("experiment.training_objects", "expected at least one object (phase 1 and 2 "
+             "present them; set phase1_trials and phase2_repetitions to 0 for none)")
+    if not exp["new_objects"]:
+        fail("experiment.new_objects", "expected at least one object (phase 3 and the "
+             "evaluation present them)")
+    blocks = exp["phase1_blocks"]
+    if exp["phase1_trials"] and not blocks:
+        fail("experiment.phase1_blocks", "expected at least one block length")
+    for i, n in enumerate(blocks):
+        if n < 1:
+            fail(f"experiment.phase1_blocks[{i}]", f"expected a block length >= 1, got {n}")
+    world = data["world"]
+    for key, low, high in (("light_direction", -math.inf, math.inf), ("carpet_color", 0.0, 1.0)):
+        values = world[key]
+        if len(values) != 3 or not all(math.isfinite(v) and low <= v <= high for v in values):
+            bounds = "finite numbers" if low == -math.inf else f"numbers in [{low:g}, {high:g}]"
+            fail(f"world.{key}", f"expected 3 {bounds}, got {plugins.shown(values)}")
+    if not any(world["light_direction"]):
+        fail("world.light_direction", "expected a direction, got the zero vector")
+    if world["camera_near_m"] >= world["camera_far_m"]:
+        fail("world.camera_near_m", f"the near plane ({world['camera_near_m']:g} m) must be "
+             f"nearer than the far plane (camera_far_m {world['camera_far_m']:g} m)")
+    if world["spawn_radius_m"] >= world["carpet_size_m"] / 2:
+        fail("world.spawn_radius_m", f"objects would start off the carpet: "
+             f"{world['spawn_radius_m']:g} m from the centre of a carpet of side "
+             f"{world['carpet_size_m']:g} m (at most half the side)")
+    prefix = data["lcm"]["prefix"]
+    if len(prefix) + LONGEST_CHANNEL_CHARS > LCM_MAX_CHANNEL_CHARS:
+        fail("lcm.prefix", f"{len(prefix)} characters: channel names would be longer than "
+             f"LCM's {LCM_MAX_CHANNEL_CHARS} (at most "
+             f"{LCM_MAX_CHANNEL_CHARS - LONGEST_CHANNEL_CHARS})")
+
+
+def config_warnings(config) -> list[str]:
+    """What a checked config allows but probably does not mean (printed, not refused).
+
+    An object coloured like the carpet (the learner finds objects as what is not carpet),
+    and two objects of one phase with one label (the words cannot tell them apart).
+    """
+    from bullet_world.object_set import load_objects  # YAML only, no simulator
+
+    data = config.data
+    objects = {spec.name: spec for spec in load_objects(data["world"].get("objects"))}
+    carpet = data["world"]["carpet_color"]
+    notes = []
+    used = [*data["experiment"]["training_objects"], *data["experiment"]["new_objects"]]
+    for name in dict.fromkeys(used):
+        for part, colour in objects[name].colors.items():
+            if max(abs(a - b) for a, b in zip(colour, carpet)) < CARPET_LIKE:
+                notes.append(f"world.objects: {name}.colors.{part} {list(colour)} is close "
+                             f"to world.carpet_color {carpet}: the object may not be found")
+    for key in ("training_objects", "new_objects"):
+        by_label: dict[str, list[str]] = {}
+        for name in data["experiment"][key]:
+            by_label.setdefault(objects[name].label, []).append(name)
+        for label, names in by_label.items():
+            if len(names) > 1:
+                notes.append(f"experiment.{key}: {', '.join(names)} all have the label "
+                             f"{label!r}")
+    return notes
 
 
 def _check_object_references(data: dict[str, Any], source_of) -> None:

@@ -41,9 +41,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from lexlcm.bus.transport import resolve_url
+from lexlcm.bus.transport import resolve_url, udpm_ttl
 from lexlcm.config.loader import Config, apply_override, load_from_args
+from lexlcm.config.schema import config_warnings
 from lexlcm.errors import ConfigError, LexlcmError
+from lexlcm.plugins import imports_not_run, shown
 
 CHILD_NAMES = ("world", "learner", "caregiver")
 
@@ -88,23 +90,63 @@ class Child:
         return " | ".join(lines[-n:])
 
 
+#: Most seeds one ``--seeds`` may name (each is a run of minutes).
+MAX_SEEDS = 10_000
+
+
 def parse_seeds(text: str, source: str = "--seeds") -> list[int]:
-    """``0-4`` -> [0, 1, 2, 3, 4]; ``1,3,5`` -> [1, 3, 5] (errors name ``source``)."""
+    """``0-4`` -> [0, 1, 2, 3, 4]; ``1,3,5`` -> [1, 3, 5] (errors name ``source``).
+
+    At most :data:`MAX_SEEDS`, counted before any range is expanded.
+    """
     seeds: list[int] = []
     try:
         for part in text.split(","):
             part = part.strip()
             if "-" in part:
                 lo, hi = part.split("-", 1)
+                if int(hi) - int(lo) + 1 > MAX_SEEDS - len(seeds):
+                    raise ConfigError(f"more than {MAX_SEEDS} seeds in {shown(text)}",
+                                      source=source)
                 seeds.extend(range(int(lo), int(hi) + 1))
             elif part:
                 seeds.append(int(part))
     except ValueError as e:
-        raise ConfigError(f"expected seeds like 0-9 or 1,3,5, got {text!r}",
+        raise ConfigError(f"expected seeds like 0-9 or 1,3,5, got {shown(text)}",
                           source=source) from e
     if not seeds or any(s < 0 for s in seeds):
-        raise ConfigError(f"expected non-negative seeds, got {text!r}", source=source)
+        raise ConfigError(f"expected non-negative seeds, got {shown(text)}", source=source)
+    if len(seeds) > MAX_SEEDS:
+        raise ConfigError(f"more than {MAX_SEEDS} seeds in {shown(text)}", source=source)
     return seeds
+
+
+#: Where results never go (kernel and device file systems).
+NOT_FOR_RESULTS = (Path("/proc"), Path("/sys"), Path("/dev"))
+
+
+def check_out(out: Path, option: str = "--out") -> None:
+    """Refuse (one line) a results directory that cannot be one; create it.
+
+    Raises:
+        ConfigError: ``out`` is a file, lies under a file or under /proc, /sys or /dev,
+            or cannot be created or written.
+    """
+    where = f"{option} {shown(str(out), 80)}"
+    resolved = out.resolve()
+    for special in NOT_FOR_RESULTS:
+        if resolved == special or special in resolved.parents:
+            raise ConfigError(f"under {special}: not a place for results", source=where)
+    for path in (resolved, *resolved.parents):
+        if path.exists() and not path.is_dir():
+            what = "is a file" if path == resolved else f"{path} is a file"
+            raise ConfigError(f"{what}, not a directory", source=where)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"cannot create the directory: {e.strerror}", source=where) from e
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise ConfigError("not writable", source=where)
 
 
 def _default_out(config: Config, args) -> Path:
@@ -155,18 +197,20 @@ def check_resumable(learner_dir: Path) -> str | None:
     return describe_checkpoint(directory)
 
 
-def security_notes(config: Config) -> list[str]:
-    """Warnings about choices that open the run to other hosts or to other code."""
+def security_notes(config: Config, kinds: tuple[str, ...] = ("network", "import")
+                   ) -> list[str]:
+    """Warnings about choices that open the run to other hosts (``network``) or to other
+    code (``import``)."""
     notes = []
     url = resolve_url(config.data["lcm"]["url"])
-    m = re.search(r"[?&]ttl=(\d+)", url)
-    if url.startswith("udpm://") and m and int(m.group(1)) > 0:
-        notes.append(f"LCM traffic leaves this host ({url}): anyone on the network can read "
-                     "it and publish on every channel, LCM has no authentication "
+    if "network" in kinds and url.startswith("udpm://") and udpm_ttl(url) > 0:
+        # the TTL read as LCM reads it (ttl=0x1, ttl=+1 and ttl=0&ttl=1 all mean 1)
+        notes.append(f"LCM traffic leaves this host ({shown(url, 80)}): anyone on the network "
+                     "can read it and publish on every channel, LCM has no authentication "
                      "(docs/security.md)")
     for key, section in config.data["learner"].items():
-        if isinstance(section, dict) and "import" in section:
-            notes.append(f"learner.{key}.import: the config imports {section['import']!r} "
+        if "import" in kinds and isinstance(section, dict) and "import" in section:
+            notes.append(f"learner.{key}.import: the config imports {shown(section['import'])} "
                          "(code named by the config runs; docs/security.md)")
     return notes
 
@@ -186,7 +230,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     t0 = time.monotonic()
     if resume:
         check_resumable(out / "learner")
-    for note in security_notes(config):
+    for note in [*security_notes(config, ("network",)), *config_warnings(config)]:
         print(f"lexlcm run: warning: {note}", file=sys.stderr)
     config_path = prepare(config, out)
     images = ensure_test_images(config, out)
@@ -375,6 +419,9 @@ def _interrupt(signum, frame) -> None:
 def main(args) -> int:
     # SIGTERM like Ctrl-C: unwind so that the children are stopped, never orphaned.
     signal.signal(signal.SIGTERM, _interrupt)
+    with imports_not_run():  # say that a config imports code before that code runs
+        for note in security_notes(load_from_args(args), ("import",)):
+            print(f"lexlcm run: warning: {note}", file=sys.stderr)
     config = load_from_args(args)
     kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
                   record=bool(args.record), progress=not args.quiet)
@@ -386,8 +433,10 @@ def main(args) -> int:
     if args.seeds:
         from lexlcm.experiment.sweep import config_name, run_seeds
 
+        seeds = parse_seeds(args.seeds)
         out = Path(args.out or "results/sweep")
-        run_seeds(config, config_name(args.config), parse_seeds(args.seeds), out, **kwargs)
+        check_out(out)
+        run_seeds(config, config_name(args.config), seeds, out, **kwargs)
         print(f"results: {out}")
         return 0
     if args.resume:
@@ -400,6 +449,7 @@ def main(args) -> int:
         summary = run_once(config, out, resume=True, **kwargs)
     else:
         out = Path(args.out) if args.out else _default_out(config, args)
+        check_out(out)
         summary = run_once(config, out, **kwargs)
     print(_one_line(summary))
     print(f"results: {out}")
