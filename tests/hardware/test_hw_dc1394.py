@@ -67,24 +67,63 @@ def test_camera_list_and_camera_layouts_match_the_header():
     assert ctypes.sizeof(dc1394.CameraStruct) == 200
 
 
-HEADER = Path("/usr/include/dc1394/dc1394.h")
+#: Our ctypes mirror of each C struct, checked field by field.
+STRUCTS = {
+    "dc1394video_frame_t": dc1394.VideoFrame,
+    "dc1394camera_t": dc1394.CameraStruct,
+    "dc1394camera_list_t": dc1394.CameraList,
+    "dc1394camera_id_t": dc1394.CameraId,
+    "dc1394video_modes_t": dc1394.VideoModes,
+    "dc1394framerates_t": dc1394.FrameRates,
+}
 
 
-@pytest.mark.skipif(shutil.which("cc") is None or not HEADER.exists(),
-                    reason="needs a C compiler and libdc1394-dev's headers")
-def test_layout_against_offsetof_compiled_now(tmp_path):
-    """Regression guard: a libdc1394 upgrade that moves a field fails here, not on the robot."""
-    fields = "".join(f'printf("{n} %zu\\n", offsetof(dc1394video_frame_t, {n}));'
-                     for n in FRAME_OFFSETS)
-    source = tmp_path / "offsets.c"
+def _compile_against_the_installed_header(tmp_path: Path, body: str) -> str | None:
+    """Compile and run a C program including <dc1394/dc1394.h>; None without a compiler or header.
+
+    The compiler finds the header wherever libdc1394-dev put it (its own search
+    path, plus pkg-config's flags when pkg-config knows the package).
+    """
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None:
+        return None
+    flags: list[str] = []
+    if shutil.which("pkg-config"):
+        found = subprocess.run(["pkg-config", "--cflags", "libdc1394-2"], capture_output=True,
+                               text=True)
+        if found.returncode == 0:
+            flags = found.stdout.split()
+    source = tmp_path / "layout.c"
     source.write_text("#include <stdio.h>\n#include <stddef.h>\n#include <dc1394/dc1394.h>\n"
-                      f"int main(void){{{fields} printf(\"sizeof %zu\\n\", "
-                      "sizeof(dc1394video_frame_t)); return 0;}\n")
-    binary = tmp_path / "offsets"
-    subprocess.run(["cc", str(source), "-o", str(binary)], check=True, capture_output=True)
-    out = subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
-    measured = dict(line.split() for line in out.splitlines())
-    assert {k: int(v) for k, v in measured.items()} == {**FRAME_OFFSETS, "sizeof": 120}
+                      f"int main(void){{{body} return 0;}}\n")
+    binary = tmp_path / "layout"
+    built = subprocess.run([compiler, *flags, str(source), "-o", str(binary)],
+                           capture_output=True, text=True)
+    if built.returncode != 0:
+        if "dc1394/dc1394.h" in built.stderr:
+            return None                 # no libdc1394-dev on this machine
+        raise AssertionError(f"the layout program does not compile:\n{built.stderr}")
+    return subprocess.run([str(binary)], check=True, capture_output=True, text=True).stdout
+
+
+def test_every_struct_layout_matches_the_installed_header(tmp_path):
+    """Regression guard: a libdc1394 upgrade that moves a field fails here, not on the robot."""
+    body = ""
+    for c_name, mirror in STRUCTS.items():
+        for field, *_ in mirror._fields_:
+            body += f'printf("{c_name} {field} %zu\\n", offsetof({c_name}, {field}));'
+        body += f'printf("{c_name} sizeof %zu\\n", sizeof({c_name}));'
+    out = _compile_against_the_installed_header(tmp_path, body)
+    if out is None:
+        pytest.skip("needs a C compiler and libdc1394-dev's headers (.ci/run installs them)")
+    measured: dict[str, dict[str, int]] = {}
+    for line in out.splitlines():
+        c_name, field, value = line.split()
+        measured.setdefault(c_name, {})[field] = int(value)
+    for c_name, mirror in STRUCTS.items():
+        ours = {field: getattr(mirror, field).offset for field, *_ in mirror._fields_}
+        ours["sizeof"] = ctypes.sizeof(mirror)
+        assert ours == measured[c_name], c_name
 
 
 def test_missing_library_is_one_clear_line():
