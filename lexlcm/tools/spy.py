@@ -683,6 +683,10 @@ class Echo:
                     owner = _resolve(msg, parts[:-1]) if len(parts) > 1 else msg
                     last = parts[-1] if isinstance(parts[-1], str) else ""
                     text = _text_value(value, owner, last)
+                    if isinstance(value, int) and not isinstance(value, bool):
+                        name = enum_name(type(owner).__name__, last, value)
+                        if name is not None:
+                            text = f"{name} ({value})"
                     if text is None:
                         lines.append(f"{path}:")
                         lines.extend(format_message_text(value, "  "))

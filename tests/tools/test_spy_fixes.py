@@ -302,3 +302,15 @@ def test_enums_print_their_names():
     assert "event: END (2)" in event and "reason: REASON_KICKS_DONE (1)" in event
     control = format_message_text(sample_message(msgs.world_control_t, 0))
     assert "command: START_TRIAL (1)" in control
+
+
+def test_enum_names_with_field_paths_too():
+    """`--echo TRIAL_EVENT --field event,reason` names the constants as the full echo does."""
+    import io
+
+    from lexlcm.tools.spy import Echo
+
+    out = io.StringIO()
+    echo = Echo("TRIAL_EVENT", fields=["event,reason"], out=out)
+    echo("TRIAL_EVENT", sample_message(msgs.trial_event_t, 0).encode(), 0.0)
+    assert out.getvalue().splitlines()[1:] == ["event: END (2)", "reason: REASON_KICKS_DONE (1)"]
