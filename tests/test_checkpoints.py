@@ -93,7 +93,7 @@ def test_a_resumed_learner_decides_as_one_never_interrupted(played):
 def test_the_checkpoint_holds_the_whole_state_as_json_and_npz(played):
     _, _, _, _, directory = played
     meta = json.loads((directory / CURRENT).read_text())  # plain JSON
-    assert set(meta) == {"arrays", "sha256", "tree"}
+    assert set(meta) == {"arrays", "sha256", "tree", "digest"}  # digest: arrays and tree
     with np.load(directory / meta["arrays"], allow_pickle=False) as npz:  # no pickle
         assert all(npz[k].dtype != object for k in npz.files)
     tree = load_tree(directory)
@@ -214,9 +214,11 @@ def test_an_object_array_is_refused_on_save_and_on_load(tmp_path):
     np.savez(buf, a0=np.array([{"a": 1}], dtype=object))
     blob = buf.getvalue()
     digest = hashlib.sha256(blob).hexdigest()
-    (tmp_path / "arrays-x.npz").write_bytes(blob)
-    (tmp_path / CURRENT).write_text(json.dumps({"arrays": "arrays-x.npz", "sha256": digest,
-                                                "tree": {"x": {"__array__": "a0"}}}))
+    name = "arrays-0123456789abcdef.npz"
+    (tmp_path / name).write_bytes(blob)
+    tree = {"x": {"__array__": "a0"}}
+    (tmp_path / CURRENT).write_text(json.dumps({"arrays": name, "sha256": digest, "tree": tree,
+                                                "digest": core._whole_digest(digest, tree)}))
     with pytest.raises(CheckpointError, match="unreadable arrays"):
         load_tree(tmp_path)
 

@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -452,8 +453,14 @@ class Learner:
                 checkpoint is there).
         """
         d = load_tree(Path(directory), name=name)
-        learner = cls(d["config"], d["seed"])
-        learner.load_state_dict(d)
+        try:
+            learner = cls(d["config"], d["seed"])
+            learner.load_state_dict(d)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as e:
+            # checksums match but the content does not fit a learner (written by
+            # other code, or edited with the digests recomputed)
+            raise CheckpointError(f"{Path(directory) / name}: the checkpoint does not fit "
+                                  f"a learner ({type(e).__name__}: {str(e)[:80]})") from e
         return learner
 
 
@@ -522,7 +529,8 @@ def save_tree(tree: dict[str, Any], directory: Path) -> Path:
     # last, is what makes the new checkpoint current.
     name = hashlib.sha256(blob + json.dumps(skeleton).encode()).hexdigest()[:16]
     _atomic_write(directory / f"arrays-{name}.npz", blob)
-    meta = {"arrays": f"arrays-{name}.npz", "sha256": digest, "tree": skeleton}
+    meta = {"arrays": f"arrays-{name}.npz", "sha256": digest, "tree": skeleton,
+            "digest": _whole_digest(digest, skeleton)}
     text = json.dumps(meta).encode()
     current = directory / CURRENT
     if current.exists():
@@ -547,26 +555,54 @@ def save_tree(tree: dict[str, Any], directory: Path) -> Path:
     return current
 
 
+_ARRAYS_NAME = re.compile(r"arrays-[0-9a-f]{16}\.npz")
+#: Largest ``state.json`` read (a real one is a few hundred kB).
+MAX_STATE_BYTES = 64 << 20
+
+
+def _whole_digest(arrays_sha256: str, skeleton: Any) -> str:
+    """SHA-256 of the whole checkpoint: the arrays' digest and the JSON tree, canonical."""
+    import hashlib
+
+    text = json.dumps([arrays_sha256, skeleton], sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _verified_meta(directory: Path, name: str) -> dict[str, Any]:
-    """The parsed ``name`` of a checkpoint whose arrays file matches its checksum."""
+    """The parsed ``name`` of a checkpoint whose digests match its arrays and its tree.
+
+    ``sha256`` covers the arrays file, ``digest`` the arrays' digest and the JSON tree
+    together: an edit anywhere (an RNG state, a counter) is refused. A digest detects
+    damage, not a forger who can write the directory (docs/security.md).
+    """
     import hashlib
 
     state = directory / name
     try:
+        if state.stat().st_size > MAX_STATE_BYTES:
+            raise ValueError(f"larger than {MAX_STATE_BYTES} bytes")
         meta = json.loads(state.read_text())
+        if not isinstance(meta, dict):
+            raise TypeError("not a JSON object")
         arrays_name = meta["arrays"]
-        if not isinstance(arrays_name, str) or "/" in arrays_name or "\\" in arrays_name:
-            raise TypeError(f"bad arrays file name {arrays_name!r}")
+        if not isinstance(arrays_name, str) or not _ARRAYS_NAME.fullmatch(arrays_name):
+            raise TypeError(f"bad arrays file name {str(arrays_name)[:40]!r}")
         blob = (directory / arrays_name).read_bytes()
     except FileNotFoundError as e:
         raise CheckpointError(f"{state}: incomplete checkpoint "
                               f"({e.filename} missing)") from e
-    except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as e:
+    except (ValueError, KeyError, TypeError) as e:  # JSON and Unicode errors are ValueErrors
         raise CheckpointError(f"{state}: corrupted or truncated checkpoint "
-                              f"({type(e).__name__}: {e})") from e
+                              f"({type(e).__name__}: {str(e)[:80]})") from e
+    except OSError as e:
+        raise CheckpointError(f"{state}: unreadable checkpoint ({e.strerror})") from e
     if hashlib.sha256(blob).hexdigest() != meta.get("sha256"):
         raise CheckpointError(f"{directory / arrays_name}: checksum mismatch "
                               "(truncated or corrupted checkpoint)")
+    if meta.get("digest") != _whole_digest(meta["sha256"], meta.get("tree")):
+        raise CheckpointError(f"{state}: checksum mismatch of its JSON tree (edited or "
+                              "corrupted checkpoint, or one written before the tree was "
+                              "checksummed)")
     meta["_blob"] = blob
     return meta
 

@@ -44,7 +44,7 @@ from typing import Any
 from lexlcm.bus.transport import resolve_url, udpm_ttl
 from lexlcm.config.loader import Config, apply_override, load_from_args
 from lexlcm.config.schema import config_warnings
-from lexlcm.errors import ConfigError, LexlcmError
+from lexlcm.errors import CheckpointError, ConfigError, LexlcmError
 from lexlcm.plugins import imports_not_run, shown
 
 CHILD_NAMES = ("world", "learner", "caregiver")
@@ -188,12 +188,20 @@ def check_resumable(learner_dir: Path) -> str | None:
         ``"after N trials and M labels"``, or None when there is no checkpoint yet
         (the learner starts afresh).
     """
-    from lexlcm.core.learner import CURRENT, describe_checkpoint, load_tree
+    from lexlcm.core.learner import CURRENT, PREVIOUS, Learner, describe_checkpoint
 
     directory = learner_dir / "checkpoint"
     if not (directory / CURRENT).exists():
+        if (directory / PREVIOUS).exists():
+            # Starting afresh would make the caregiver drop every recorded trial.
+            previous = describe_checkpoint(directory, PREVIOUS)
+            raise CheckpointError(
+                f"{directory / CURRENT} missing but {PREVIOUS} is there"
+                + (f" ({previous}): to continue from it, rename it to {CURRENT}"
+                   if previous else " (and damaged): remove the checkpoint directory to "
+                   "start afresh"))
         return None
-    load_tree(directory)  # raises with the file, the problem and the previous good one
+    Learner.load(directory)  # the checksums, then the content: refused here, not later
     return describe_checkpoint(directory)
 
 
@@ -241,7 +249,8 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     def learner_argv(from_checkpoint: bool) -> list[str]:
         argv = [*exe, "learner", str(config_path), "--out", str(learner_dir)]
         # A learner started again continues from its last checkpoint (issue 7).
-        if from_checkpoint and (learner_dir / "checkpoint" / "state.json").exists():
+        if from_checkpoint and any((learner_dir / "checkpoint" / name).exists()
+                                   for name in ("state.json", "previous.json")):
             argv += ["--resume", str(learner_dir)]
         return argv
 

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import collections
 import copy
+import errno
 import json
 import logging
 import os
@@ -64,7 +65,7 @@ from lexlcm.bus.node import (
 )
 from lexlcm.config.loader import Config, load_from_args
 from lexlcm.core.features import Percept
-from lexlcm.core.learner import CURRENT, Learner
+from lexlcm.core.learner import CURRENT, PREVIOUS, Learner, describe_checkpoint
 from lexlcm.errors import CheckpointError, MessageError, TransportError
 from lexlcm.msgs import (
     action_t,
@@ -116,6 +117,10 @@ def resolve_checkpoint(path: str | Path) -> tuple[Path, str]:
     for directory in (path / "checkpoint", path):
         if (directory / CURRENT).exists():
             return directory, CURRENT
+        if (directory / PREVIOUS).exists():
+            # never start afresh (the caregiver would drop every recorded trial)
+            raise CheckpointError(f"{directory / CURRENT} missing but {PREVIOUS} is there: "
+                                  f"to continue from it, rename it to {CURRENT}")
     raise CheckpointError(f"{path}: no checkpoint to resume from "
                           f"({path / 'checkpoint' / CURRENT} missing)")
 
@@ -301,15 +306,31 @@ class LearnerNode:
         try:
             self.learner.save(self.out / "checkpoint")
         except OSError as e:
-            # Keep learning (the state is still in memory); say so loudly.
             self.counters["checkpoint_errors"] += 1
+            if e.errno == errno.ENOSPC:
+                raise self.disk_full(self.out / "checkpoint") from e
+            # Keep learning (the state is still in memory); the caregiver reports the
+            # count from the heartbeat, and the run exits non-zero.
             log.error("checkpoint not written: %s", e)
+
+    def disk_full(self, where: Path) -> CheckpointError:
+        """The one line a learner stops with when nothing more can be written."""
+        good = describe_checkpoint(self.out / "checkpoint")
+        kept = f"the last good checkpoint ({good}) is kept" if good else "no checkpoint kept"
+        return CheckpointError(f"{where}: no space left on device; {kept}: free space, then "
+                               "lexlcm run --resume")
 
     def log_event(self, record: dict[str, Any]) -> None:
         if self.out is None:
             return
-        with open(self.out / "trials.jsonl", "a") as f:
-            f.write(json.dumps(record) + "\n")
+        try:
+            with open(self.out / "trials.jsonl", "a") as f:
+                f.write(json.dumps(record) + "\n")
+        except OSError as e:
+            if e.errno == errno.ENOSPC:
+                raise self.disk_full(self.out / "trials.jsonl") from e
+            raise CheckpointError(f"{self.out / 'trials.jsonl'}: not written "
+                                  f"({e.strerror})") from e
 
     # ---------------------------------------------------------------- work
     def _step(self, request: action_t, start: trial_event_t, world_pid: int | None):
