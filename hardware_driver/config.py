@@ -98,6 +98,9 @@ DRIVER_PARAMS: dict[str, Param] = {
     "cx_px": Param(float, None, "principal point x, pixels; null: (width - 1) / 2", nullable=True),
     "cy_px": Param(float, None, "principal point y, pixels; null: (height - 1) / 2",
                    nullable=True),
+    "calibration_file": Param(str, "", "a file of 'lexlcm driver calibrate' (intrinsics, "
+                              "distortion, floor homography); it replaces the pinhole model "
+                              "above for the reward; '' = none"),
     # --- kicker / base microcontroller (docs/hardware.md, "Serial protocol")
     "kicker_port": Param(str, "/dev/ttyUSB0", "serial port of the kicker/base microcontroller, "
                          "a pyserial URL, or 'emulator'; --kicker overrides it"),

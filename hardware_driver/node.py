@@ -48,6 +48,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from hardware_driver.camera import Camera, FrameSequencer, frame_to_msg
+from hardware_driver.calibration import load_calibration
 from hardware_driver.camera_sources import open_camera
 from hardware_driver.config import DriverConfig
 from hardware_driver.geometry import (
@@ -169,6 +170,8 @@ class Driver:
         self.config = config
         self.perception = perception
         self.control_listener = control_listener
+        self.calibration = load_calibration(config.calibration_file) \
+            if config.calibration_file else None
         self.sequencer = FrameSequencer(camera.frame_rate_hz)
         self.watch = ObjectWatch(lost_frames=config.lost_frames,
                                  settle_frames=config.settle_frames, settle_px=config.settle_px)
@@ -359,6 +362,13 @@ class Driver:
 
     def _floor_point(self, msg: camera_frame_t, centroid: tuple[float, float]
                      ) -> tuple[float, float] | None:
+        calibration = self.calibration
+        if calibration is not None:
+            if (msg.width, msg.height) != (calibration.width, calibration.height):
+                raise HardwareError(f"driver.calibration_file {self.config.calibration_file}: "
+                                    f"calibrated for {calibration.width}x{calibration.height}, "
+                                    f"the camera sends {msg.width}x{msg.height}")
+            return calibration.pixel_to_floor(centroid[0], centroid[1])
         return self._ground_camera(msg).pixel_to_ground(
             centroid[0], centroid[1], plane_height_m=self.config.object_height_m)
 
@@ -701,21 +711,62 @@ def _build_perception(config: Any) -> Any:
                          source=config.origin("learner.perception"))
 
 
+def _calibrate(args: Any) -> int:
+    from hardware_driver.calibration import calibrate
+    from hardware_driver.probe import parse_board
+
+    missing = [flag for flag, value in (("--views", args.views), ("--floor", args.floor),
+                                        ("--floor-origin", args.floor_origin),
+                                        ("--out", args.out)) if not value]
+    if missing:
+        raise HardwareError(f"driver calibrate needs {', '.join(missing)}")
+    columns, rows = parse_board(args.board)
+    try:
+        x_m, y_m = (float(v) for v in args.floor_origin.split(","))
+    except ValueError as e:
+        raise HardwareError(f"--floor-origin: expected X,Y in metres, got "
+                            f"{args.floor_origin!r}") from e
+    calibration = calibrate(args.views, args.floor, columns=columns, rows=rows,
+                            square_m=args.square_m, floor_origin_m=(x_m, y_m),
+                            floor_yaw_deg=args.floor_yaw)
+    calibration.save(args.out)
+    m = calibration.camera_matrix
+    print(f"calibration of {calibration.width}x{calibration.height}: fx {m[0, 0]:.1f} "
+          f"fy {m[1, 1]:.1f} cx {m[0, 2]:.1f} cy {m[1, 2]:.1f} px, reprojection error "
+          f"{calibration.rms_px:.3f} px; written to {args.out} (set driver.calibration_file)")
+    return 0
+
+
 def main(args: Any) -> int:
-    """``lexlcm driver [CONFIG] [--camera SRC] [--kicker PORT]``.
+    """``lexlcm driver [probe|calibrate] [CONFIG] [--camera SRC] [--kicker PORT] ...``.
+
+    Without a word it runs the driver; ``probe`` checks each device once and
+    ``calibrate`` writes a calibration file (:mod:`hardware_driver.probe`).
 
     Returns:
-        0 after a clean stop (SIGINT, SIGTERM or SHUTDOWN).
+        0 after a clean stop (SIGINT, SIGTERM or SHUTDOWN); for probe, 1 if a part failed.
 
     Raises:
         HardwareError: a device is missing or failed (one line on the command line).
         ConfigError: a bad config value.
     """
     from lexlcm.config.loader import load_from_args
+    from lexlcm.errors import ConfigError
 
     if not logging.getLogger().handlers:
         logging.basicConfig(level=logging.INFO,
                             format="%(asctime)s hardware_driver %(levelname)s %(message)s")
+    words = getattr(args, "words", None)
+    task = None
+    if words is not None:
+        words = list(words)
+        if words and words[0] in ("probe", "calibrate"):
+            task = words.pop(0)
+        if len(words) > 1:
+            raise ConfigError(f"expected at most one CONFIG, got {' '.join(words)!r}")
+        args.config = words[0] if words else None
+    if task == "calibrate":
+        return _calibrate(args)
     config = load_from_args(args)
     driver_config = DriverConfig.from_dict(config.data["driver"])
     changes = {}
@@ -725,7 +776,6 @@ def main(args: Any) -> int:
         changes["kicker_port"] = args.kicker
     if changes:
         driver_config = driver_config.replace(**changes)
-    perception = _build_perception(config)
     lcm_section = config.data["lcm"]
 
     emulator = None
@@ -738,6 +788,16 @@ def main(args: Any) -> int:
                                   motion_cap_s=driver_config.emulator_motion_cap_s)
         port = emulator.start()
         log.info("kicker: firmware emulator on %s", port)
+    if task == "probe":
+        from hardware_driver.probe import probe
+
+        try:
+            return probe(driver_config, png_path=getattr(args, "out", None) or "probe.png",
+                         kicker_port=port)
+        finally:
+            if emulator is not None:
+                emulator.stop()
+    perception = _build_perception(config)
     node = None
     driver = None
     listener = None

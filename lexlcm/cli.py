@@ -105,7 +105,26 @@ def _add_caregiver(p: argparse.ArgumentParser) -> None:
 
 
 def _add_driver(p: argparse.ArgumentParser) -> None:
-    _config_args(p)
+    p.add_argument("words", nargs="*", metavar="[probe|calibrate] [CONFIG]",
+                   help="'probe': list the IEEE 1394 cameras, grab one frame to a PNG, ping the "
+                        "kicker; 'calibrate': intrinsics, distortion and floor homography from "
+                        "chessboard images; then the YAML config file or shipped config name")
+    _config_args(p, positional=False)
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="probe: the PNG of one frame (default probe.png); calibrate: the "
+                        "calibration file to write")
+    p.add_argument("--views", default=None, metavar="GLOB",
+                   help="calibrate: images of the chessboard in several poses")
+    p.add_argument("--floor", default=None, metavar="IMAGE",
+                   help="calibrate: the board lying at object-centre height at --floor-origin")
+    p.add_argument("--board", default="7x5", metavar="CxR",
+                   help="calibrate: inner corners per row x per column (default 7x5)")
+    p.add_argument("--square-m", type=float, default=0.03, metavar="M",
+                   help="calibrate: side of one square in metres (default 0.03)")
+    p.add_argument("--floor-origin", default=None, metavar="X,Y",
+                   help="calibrate: robot-frame position of the board's first inner corner, m")
+    p.add_argument("--floor-yaw", type=float, default=0.0, metavar="DEG",
+                   help="calibrate: angle of the board's rows from the robot's x axis")
     p.add_argument("--camera", default=None,
                    help="camera source: 'firefly2' (libdc1394), 'images:GLOB' (an image sequence) "
                         "or 'v4l2:N'; overrides driver.camera")

@@ -121,6 +121,24 @@ def test_a_kick_is_rewarded_by_the_measured_displacement(make):
     assert verbs == [("K", (100,)), ("M", (50, -32, -3283))]
 
 
+def test_a_calibration_file_replaces_the_pinhole_model(make, tmp_path):
+    """A floor homography of 2 cm a pixel (the pinhole scene is 1 cm): the same kick, 0.4 m."""
+    import yaml
+
+    path = tmp_path / "calibration.yaml"
+    path.write_text(yaml.safe_dump({
+        "width": 161, "height": 121,
+        "camera_matrix": [[100.0, 0, 80.0], [0, 100.0, 60.0], [0, 0, 1]],
+        "distortion": [0, 0, 0, 0, 0],
+        # x = 0.31 + (60 - v) * 0.02 forward, y = (80 - u) * 0.02 left
+        "floor_homography": [[0, -0.02, 1.51], [-0.02, 0, 1.6], [0, 0, 1]]}))
+    rig, learner = make(lambda ex: (100, 60) if kicks(ex) else CENTRE,
+                        calibration_file=str(path))
+    learner.start()
+    result = learner.act(action_t.KICK)
+    assert result.displacement_m == pytest.approx(0.4, abs=1e-9)
+
+
 @pytest.mark.parametrize("action, angle_cdeg", [(action_t.CIRCLE_CW, -4000),
                                                 (action_t.CIRCLE_CCW, 4000)], ids=["cw", "ccw"])
 def test_circling_a_still_object_gives_no_reward(make, action, angle_cdeg):
