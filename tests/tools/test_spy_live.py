@@ -29,7 +29,8 @@ def test_spy_json_counts_every_channel_type_count_and_rate(children):
     publisher.go()
     sent = publisher.result()
     out, _ = spy.finish()
-    final = {r["channel"]: r for r in json_lines(out) if r["final"]}
+    records = json_lines(out)
+    final = {r["channel"]: r for r in records if r["final"]}
     assert sorted(final) == sorted(DEFAULT_RATES)  # LCM_SELF_TEST is not a channel
     types = channel_types()
     for channel, hz in DEFAULT_RATES.items():
@@ -40,14 +41,22 @@ def test_spy_json_counts_every_channel_type_count_and_rate(children):
         assert r["count"] == sent["sent"][channel] == round(BURST_S * hz), channel
         # The publisher follows an absolute schedule, so the mean interval is 1/hz; the
         # rate's error is the jitter of the first and last arrival over the burst: tens
-        # of ms on a loaded 2-core machine over >= 1.8 s, hence 10 %.
-        assert r["rate_hz"] == pytest.approx(hz, rel=0.10), channel
+        # of ms on a loaded 2-core machine over >= 0.8 s, hence 10 %. Rates run up to
+        # now: take the last report made while the burst was still arriving; the final
+        # one, after a second of silence, is lower.
+        during = [p for p in records if p["channel"] == channel and not p["final"]
+                  and 0.4 * r["count"] <= p["count"] < r["count"]]
+        assert during, channel
+        assert during[-1]["rate_hz"] == pytest.approx(hz, rel=0.10), channel
+        assert r["rate_hz"] < hz, channel
         assert (r["seq_gaps"], r["seq_resets"], r["decode_errors"], r["unchecked"]) == \
             (0, 0, 0, 0), channel
         assert r["checked"] == r["count"], channel
     camera = final["CAMERA"]
     assert camera["size_max"] == 230465  # 320x240 rgb8 + header
-    assert camera["bandwidth_Bps"] == pytest.approx(30 * 230465, rel=0.10)
+    camera_during = [p for p in records if p["channel"] == "CAMERA" and not p["final"]
+                     and 0.4 * camera["count"] <= p["count"] < camera["count"]]
+    assert camera_during[-1]["bandwidth_Bps"] == pytest.approx(30 * 230465, rel=0.10)
 
 
 @pytest.mark.parametrize("channel, expected_lines", [
