@@ -144,3 +144,32 @@ def test_a_full_disk_is_one_line_and_keeps_the_last_good_checkpoint(results):
     assert "the last good checkpoint (after 1 trials and 0 labels) is kept" in message
     assert "--resume" in message
     assert Learner.load(out / "checkpoint").trials_done == 1
+
+
+TINY = """\
+extends: default
+experiment:
+  phase1_trials: 4
+  phase1_blocks: [1]
+  phase2_repetitions: 1
+  phase3_trials: 1
+  test_images_per_object: 2
+"""
+
+
+@pytest.mark.timeout(300)
+def test_a_run_whose_checkpoints_were_not_written_exits_non_zero(tmp_path):
+    """Item 5, end to end: the run finishes what it can, then reports and exits 1."""
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY)
+    out = tmp_path / "out"
+    (out / "learner").mkdir(parents=True)
+    (out / "learner" / "checkpoint").write_text("in the way")  # no save can succeed
+    proc = subprocess.run([sys.executable, "-m", "lexlcm", "run", str(config), "--out",
+                           str(out), "--quiet"], capture_output=True, text=True, timeout=280,
+                          cwd=REPO, check=False)
+    assert proc.returncode == 1, proc.stdout + proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["errors"] and "could not write" in summary["errors"][0]
+    assert "lexlcm run: error: the learner could not write" in proc.stderr
+    assert "Traceback" not in proc.stderr

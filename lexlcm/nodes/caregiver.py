@@ -633,7 +633,7 @@ class Caregiver:
                 self.node.publish(LABEL, label)
                 seq = self.label_seq
                 self.wait_for(lambda: self.status is not None
-                              and self.status["last_label_seq"] >= seq, 10.0, "the learner")
+                              and self.status["last_label_seq"] == seq, 10.0, "the learner")
                 print(f"taught {arg!r}; labels {self.status['labels']}", flush=True)
             else:
                 print("?  t NAME | l WORD | q", flush=True)
