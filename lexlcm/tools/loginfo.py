@@ -16,6 +16,7 @@ with ``-n``, from the live bus. Channels are found as every tool finds them
 from __future__ import annotations
 
 import datetime as dt
+import io
 import json
 import os
 import sys
@@ -162,8 +163,7 @@ def frames_main(args: Any, out: TextIO) -> int:
         if args.n is None:
             raise ConfigError("on the live bus give -n N (frames to write)", key_path="-n")
         # The channel is found live as echo finds it (prefix given or detected).
-        finder = Echo(args.channel, prefix=args.prefix, out=open(os.devnull, "w"),
-                      notice=sys.stderr)
+        finder = Echo(args.channel, prefix=args.prefix, out=io.StringIO(), notice=sys.stderr)
         writer: FrameWriter | None = None
 
         def on_payload(channel: str, data: bytes, t: float) -> None:

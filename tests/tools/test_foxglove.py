@@ -103,29 +103,37 @@ def test_export_refuses_to_overwrite(tmp_path):
     assert proc.returncode == 2 and "exists" in proc.stderr
 
 
-async def _first_camera_frame(port: int, topic: str, timeout_s: float) -> tuple[dict, bytes]:
-    """Connect as Foxglove does, subscribe to ``topic``, return its channel and one payload."""
+async def _first_messages(port: int, topics: list[str], timeout_s: float
+                          ) -> dict[str, tuple[dict, bytes]]:
+    """Connect as Foxglove does, subscribe to ``topics``, return each one's channel and
+    first payload."""
     import websockets
 
     async with websockets.connect(f"ws://127.0.0.1:{port}",
                                   subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
                                   max_size=None) as ws:
-        channel = None
+        channels: dict[int, dict] = {}   # subscription id -> advertised channel
+        got: dict[str, tuple[dict, bytes]] = {}
         async with asyncio.timeout(timeout_s):
-            while True:
+            while len(got) < len(topics):
                 frame = await ws.recv()
                 if isinstance(frame, str):
                     message = json.loads(frame)
-                    if message.get("op") == "advertise" and channel is None:
-                        for advertised in message["channels"]:
-                            if advertised["topic"] == topic:
-                                channel = advertised
-                                await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                                    {"id": 7, "channelId": advertised["id"]}]}))
+                    if message.get("op") != "advertise":
+                        continue
+                    for advertised in message["channels"]:
+                        known = {c["topic"] for c in channels.values()}
+                        if advertised["topic"] in topics and advertised["topic"] not in known:
+                            sub_id = len(channels) + 1
+                            channels[sub_id] = advertised
+                            await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                                {"id": sub_id, "channelId": advertised["id"]}]}))
                     continue
                 opcode, subscription = frame[0], struct.unpack_from("<I", frame, 1)[0]
-                if opcode == 1 and subscription == 7:
-                    return channel, frame[1 + 4 + 8:]
+                if opcode == 1 and subscription in channels:
+                    topic = channels[subscription]["topic"]
+                    got.setdefault(topic, (channels[subscription], frame[1 + 4 + 8:]))
+        return got
 
 
 @pytest.mark.udpm
@@ -138,7 +146,8 @@ def test_live_server_sends_the_camera_frame_published_on_lcm(children):
     publisher = Publisher(url, duration_s=15.0, rates="CAMERA=5,LEARNER_STATUS=5", prefix=RUN)
     children.append(publisher)
     publisher.go()
-    channel, payload = asyncio.run(_first_camera_frame(port, RUN + "CAMERA", 20.0))
+    got = asyncio.run(_first_messages(port, [RUN + "CAMERA", RUN + "LEARNER_STATUS"], 20.0))
+    channel, payload = got[RUN + "CAMERA"]
     assert channel["schemaName"] == "foxglove.RawImage"
     assert channel["encoding"] == "protobuf"
     schema_data = channel["schema"]
@@ -154,4 +163,12 @@ def test_live_server_sends_the_camera_frame_published_on_lcm(children):
     sent = sample_message(msgs.camera_frame_t, k)
     assert (image.width, image.height, image.encoding) == (320, 240, "rgb8")
     assert image.data == sent.data
+    # the learner's reliabilities and Hebbian weights, as JSON with the type's schema
+    status_channel, status_payload = got[RUN + "LEARNER_STATUS"]
+    assert (status_channel["encoding"], status_channel["schemaName"]) == \
+        ("json", "lexlcm.msgs.learner_status_t")
+    status = json.loads(status_payload)
+    expected = to_jsonable(sample_message(msgs.learner_status_t, status["seq"]))
+    assert status == expected
+    assert status["reliability"] == [0.9, 0.05, 1.0 / 3.0]
     server.kill()

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from toolhelpers import Listener, json_lines, read_log, run_lexlcm, udpm_url, write_log
+from toolhelpers import Listener, Publisher, json_lines, read_log, run_lexlcm, udpm_url, write_log
 
 from lexlcm import msgs
 from lexlcm.bus.conversions import image_from_msg, query_to_msg
@@ -73,7 +73,7 @@ def test_log_info_of_a_file_that_is_no_log(tmp_path):
 def test_log_frames_writes_camera_and_query_frames_as_png(small_run_log, tmp_path):
     import cv2
 
-    path, events, rgb = small_run_log
+    path, _, rgb = small_run_log
     proc = run_lexlcm("log", "frames", str(path), "--channel", "CAMERA", "--out",
                       str(tmp_path / "cam"), "-n", "3")
     assert proc.returncode == 0, proc.stderr
@@ -123,7 +123,7 @@ def test_pub_then_echo_on_the_bus(children):
                       "{seq: 9, command: RESET, object_name: toy car}", "--prefix", RUN,
                       "--url", url, "-n", "2", "--rate", "10")
     assert proc.returncode == 0, proc.stderr
-    out, err = spy.finish()
+    out, _ = spy.finish()
     records = json_lines(out)
     assert [r["channel"] for r in records] == [RUN + "WORLD_CONTROL"] * 2
     assert records[0]["msg"]["command"] == msgs.world_control_t.RESET
@@ -175,3 +175,25 @@ def test_record_max_size_leaves_large_messages_out_of_the_log(tmp_path):
     written = [(c, len(d)) for _, c, d in read_log(tmp_path / "r.lcmlog")]
     assert written == [(RUN + "LABEL_QUERY", len(small)), (RUN + "CAMERA", len(frame))]
     assert stats.omitted == 1
+
+
+@pytest.mark.udpm
+def test_log_frames_from_the_live_bus(children, tmp_path):
+    """`lexlcm log frames --channel CAMERA --out DIR -n 2` with no FILE: the live bus."""
+    import cv2
+
+    url = udpm_url(7689)
+    publisher = Publisher(url, duration_s=6.0, rates="CAMERA=10,HEARTBEAT=2", prefix=RUN)
+    children.append(publisher)
+    frames = Listener("log", "frames", "--url", url, "--out", str(tmp_path), "-n", "2",
+                      ready_text="listening on")
+    children.append(frames)
+    publisher.go()
+    out, err = frames.finish()
+    assert "wrote 2 PNG files" in out, err
+    pngs = sorted(tmp_path.glob("lexlcm8652_CAMERA_*.png"))
+    assert len(pngs) == 2
+    rgb = cv2.cvtColor(cv2.imread(str(pngs[0])), cv2.COLOR_BGR2RGB)
+    # a sample frame's pixels are (index + k) % 251: find k from the first pixel
+    k = int(rgb[0, 0, 0])
+    assert np.array_equal(rgb, image_from_msg(sample_message(msgs.camera_frame_t, k)))
