@@ -164,6 +164,9 @@ def _add_record(p: argparse.ArgumentParser) -> None:
     p.add_argument("--url", default=None, help="LCM URL")
     p.add_argument("--channels", default=".*", help="regular expression of channels to record")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+    p.add_argument("--prefix", default=None, metavar="P",
+                   help="record only the channels of this run prefix (e.g. lexlcm8652/); "
+                        "--channels then matches the name after it")
     p.add_argument("--max-size", type=int, default=None, metavar="BYTES",
                    help="leave out messages larger than BYTES (on --max-size-channels)")
     p.add_argument("--max-size-channels", default=".*", metavar="REGEX",

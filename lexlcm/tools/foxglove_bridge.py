@@ -8,8 +8,9 @@ Both speak through the official ``foxglove-sdk`` (``pip install lexlcm[foxglove]
 * the frame of a label query that carries pixels is a RawImage too, on
   ``<channel>/image``;
 * every message of a project type is also written as JSON, with a JSON schema
-  made from the generated class (:func:`json_schema`; the classes are
-  generated from ``lcmtypes/``): byte arrays appear as
+  made from the generated class and the ``///`` comments of its ``lcmtypes/``
+  file (:func:`json_schema`; each field's comment is its ``description``,
+  where the source tree is at hand): byte arrays appear as
   ``{"bytes": n, "crc32": "..."}``, the pixels travel in the RawImage. A
   message of an unknown type is left out (counted).
 
@@ -21,8 +22,10 @@ camera in an Image panel, and ``reliability``, ``action_value_error`` and
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+import re
 import sys
 import time
 from collections.abc import Callable
@@ -56,6 +59,40 @@ def _foxglove() -> Any:
 
 # ---------------------------------------------------------------------- schemas and JSON
 
+#: Where the message definitions are, in a source checkout (not in an installed wheel).
+LCMTYPES_DIR = Path(__file__).resolve().parents[2] / "lcmtypes"
+_STRUCT_LINE = re.compile(r"^\s*struct\s+(\w+)")
+_FIELD_LINE = re.compile(r"^\s*(const\s+)?[\w.]+\s+(\w+)\s*(\[[^\]]*\])*\s*(=[^;]*)?;")
+
+
+@functools.cache
+def lcm_descriptions(directory: Path = LCMTYPES_DIR) -> dict[str, dict[str, str]]:
+    """``{type name: {"": the struct's comment, field: its comment}}`` from ``*.lcm`` files.
+
+    A ``///`` comment belongs to the struct or field declared on the line after it
+    (the convention of ``lcmtypes/``). Empty when the directory is not there.
+    """
+    found: dict[str, dict[str, str]] = {}
+    if not directory.is_dir():
+        return found
+    for path in sorted(directory.glob("*.lcm")):
+        comment: list[str] = []
+        current: dict[str, str] | None = None
+        for line in path.read_text().splitlines():
+            stripped = line.strip()
+            if stripped.startswith("///"):
+                comment.append(stripped[3:].strip())
+                continue
+            struct = _STRUCT_LINE.match(line)
+            field = _FIELD_LINE.match(line)
+            text = " ".join(c for c in comment if c)
+            if struct:
+                current = found.setdefault(struct.group(1), {"": text})
+            elif field and current is not None and not field.group(1) and text:
+                current[field.group(2)] = text
+            comment = []
+    return found
+
 def _field_schema(typename: str, dims: tuple) -> dict[str, Any]:
     if dims:
         if len(dims) == 1 and typename == "byte":
@@ -70,8 +107,17 @@ def _field_schema(typename: str, dims: tuple) -> dict[str, Any]:
 
 
 def _struct_schema(msg_type: type) -> dict[str, Any]:
-    return {"type": "object", "title": f"lexlcm.msgs.{msg_type.__name__}",
-            "properties": {f.name: _field_schema(f.typename, f.dims) for f in fields_of(msg_type)}}
+    docs = lcm_descriptions().get(msg_type.__name__, {})
+    properties = {}
+    for f in fields_of(msg_type):
+        properties[f.name] = _field_schema(f.typename, f.dims)
+        if docs.get(f.name):
+            properties[f.name] = {**properties[f.name], "description": docs[f.name]}
+    schema: dict[str, Any] = {"type": "object", "title": f"lexlcm.msgs.{msg_type.__name__}",
+                              "properties": properties}
+    if docs.get(""):
+        schema["description"] = docs[""]
+    return schema
 
 
 def json_schema(msg_type: type) -> dict[str, Any]:

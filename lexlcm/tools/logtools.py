@@ -423,14 +423,19 @@ def record(path: str | os.PathLike[str], *, url: str | None = None, channels: st
 # ---------------------------------------------------------------------- command line
 
 def record_main(args: Any) -> int:
-    """``lexlcm record FILE [--url URL] [--channels REGEX] [--duration S]``."""
+    """``lexlcm record FILE [--url URL] [--prefix P] [--channels REGEX] [--duration S]``."""
     url = resolve_url(args.url)
+    channels = args.channels
+    prefix = getattr(args, "prefix", None)
+    if prefix:
+        _compile_channels(channels)
+        channels = re.escape(prefix) + "(?:" + channels + ")"
 
     def ready(node: Any) -> None:
-        print(f"lexlcm record: recording {args.channels!r} on {url} to {args.output} "
+        print(f"lexlcm record: recording {channels!r} on {url} to {args.output} "
               f"(Ctrl-C to stop)", file=sys.stderr, flush=True)
 
-    stats = record(args.output, url=url, channels=args.channels, duration_s=args.duration,
+    stats = record(args.output, url=url, channels=channels, duration_s=args.duration,
                    max_size=getattr(args, "max_size", None),
                    max_size_channels=getattr(args, "max_size_channels", ".*"),
                    install_signal_handlers=True, on_ready=ready)

@@ -236,23 +236,17 @@ def field_lines(msg: Any) -> dict[str, str]:
 # ---------------------------------------------------------------------- names of values
 
 #: Integer fields that hold one of a type's constants: (type, field) -> (the type
-#: declaring the constants, their names). Echo prints the name with the value.
-ENUM_FIELDS: dict[tuple[str, str], tuple[str, tuple[str, ...]]] = {
-    ("action_t", "action"): ("action_t", ("KICK", "CIRCLE_CW", "CIRCLE_CCW")),
-    ("step_result_t", "action"): ("action_t", ("KICK", "CIRCLE_CW", "CIRCLE_CCW")),
-    ("step_result_t", "status"): ("step_result_t", ("STATUS_OK", "STATUS_NO_TRIAL",
-                                                    "STATUS_WRONG_TRIAL", "STATUS_BAD_ACTION")),
-    ("step_result_t", "done_reason"): ("trial_event_t", (
-        "REASON_NONE", "REASON_KICKS_DONE", "REASON_OBJECT_LOST", "REASON_STEP_LIMIT",
-        "REASON_ABORTED")),
-    ("trial_event_t", "event"): ("trial_event_t", ("START", "END", "PRESENTED", "RESET_DONE",
-                                                   "SHUTTING_DOWN", "REFUSED")),
-    ("trial_event_t", "reason"): ("trial_event_t", (
-        "REASON_NONE", "REASON_KICKS_DONE", "REASON_OBJECT_LOST", "REASON_STEP_LIMIT",
-        "REASON_ABORTED")),
-    ("world_control_t", "command"): ("world_control_t", ("START_TRIAL", "END_TRIAL", "PRESENT",
-                                                         "RESET", "SHUTDOWN")),
-    ("label_answer_t", "path"): ("label_answer_t", ("PATH_NONE", "PATH_BEHAVIOR", "PATH_LABEL")),
+#: declaring the constants, the prefix their names start with ("" for any), prefixes
+#: of constants that are not values of the field). Echo prints the name with the value.
+ENUM_FIELDS: dict[tuple[str, str], tuple[str, str, tuple[str, ...]]] = {
+    ("action_t", "action"): ("action_t", "", ("N_",)),
+    ("step_result_t", "action"): ("action_t", "", ("N_",)),
+    ("step_result_t", "status"): ("step_result_t", "STATUS_", ()),
+    ("step_result_t", "done_reason"): ("trial_event_t", "REASON_", ()),
+    ("trial_event_t", "event"): ("trial_event_t", "", ("REASON_",)),
+    ("trial_event_t", "reason"): ("trial_event_t", "REASON_", ()),
+    ("world_control_t", "command"): ("world_control_t", "", ()),
+    ("label_answer_t", "path"): ("label_answer_t", "PATH_", ()),
 }
 #: Parallel arrays that are one list of ``name: value`` pairs: type -> (names
 #: field, values field, what the pairs are called).
@@ -262,14 +256,19 @@ PAIRED_ARRAYS: dict[str, tuple[str, str, str]] = {
 
 
 def enum_name(type_name: str, field: str, value: int) -> str | None:
-    """The name of the constant ``value`` of an enum field (:data:`ENUM_FIELDS`), or ``None``."""
+    """The name of the constant ``value`` of an enum field (:data:`ENUM_FIELDS`), or ``None``.
+
+    The constants are read from the generated class (upper-case integer class
+    attributes), so a constant added to ``lcmtypes/`` is named without a change here.
+    """
     entry = ENUM_FIELDS.get((type_name, field))
     if entry is None:
         return None
-    owner, names = entry
+    owner, prefix, excluded = entry
     owner_type = next((info.msg_type for info in type_registry().values() if info.name == owner),
                       None)
-    for name in names:
-        if getattr(owner_type, name, None) == value:
+    for name, constant in vars(owner_type).items():
+        if (name.isupper() and isinstance(constant, int) and constant == value
+                and name.startswith(prefix) and not name.startswith(excluded)):
             return name
     return None

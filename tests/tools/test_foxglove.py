@@ -92,8 +92,25 @@ def test_export_writes_every_message_with_its_log_time(tmp_path):
     assert query_image.data == rgb.tobytes()
     status_schema = json.loads([s for _, s, _ in json_read
                                 if s.name == "lexlcm.msgs.learner_status_t"][0].data)
-    assert status_schema["properties"]["hebbian_weights"] == {"type": "array",
-                                                              "items": {"type": "number"}}
+    weights = status_schema["properties"]["hebbian_weights"]
+    assert (weights["type"], weights["items"]) == ("array", {"type": "number"})
+    assert "Hebbian" in weights["description"]
+
+
+def test_json_schemas_carry_every_field_comment_of_lcmtypes():
+    """Each field's `///` comment in lcmtypes/ is its description in the JSON schema."""
+    from lexlcm.tools.foxglove_bridge import LCMTYPES_DIR, json_schema
+    from lexlcm.tools.msgtypes import type_registry
+
+    assert LCMTYPES_DIR.is_dir()
+    for info in type_registry().values():
+        schema = json_schema(info.msg_type)
+        assert schema["description"], info.name
+        for name, prop in schema["properties"].items():
+            assert prop.get("description"), (info.name, name)
+    step = json_schema(msgs.step_result_t)["properties"]
+    assert step["displacement_m"]["description"] == \
+        "Distance the object's centre moved on the floor during this step, metres."
 
 
 def test_export_refuses_to_overwrite(tmp_path):

@@ -197,3 +197,21 @@ def test_log_frames_from_the_live_bus(children, tmp_path):
     # a sample frame's pixels are (index + k) % 251: find k from the first pixel
     k = int(rgb[0, 0, 0])
     assert np.array_equal(rgb, image_from_msg(sample_message(msgs.camera_frame_t, k)))
+
+
+@pytest.mark.udpm
+def test_record_with_a_prefix_keeps_one_run(children, tmp_path):
+    """`lexlcm record FILE --prefix P --channels C`: only run P's channel C is written."""
+    url = udpm_url(7679)
+    recorder = Listener("record", str(tmp_path / "one.lcmlog"), "--url", url, "--prefix", RUN,
+                        "--channels", "LABEL|ACTION", "--duration", "4",
+                        ready_text="recording")
+    children.append(recorder)
+    for prefix in (RUN, "other/"):
+        publisher = Publisher(url, duration_s=1.0, rates="LABEL=5,STEP_RESULT=5", prefix=prefix)
+        children.append(publisher)
+        publisher.go()
+        publisher.result()
+    recorder.finish()
+    channels = {c for _, c, _ in read_log(tmp_path / "one.lcmlog")}
+    assert channels == {RUN + "LABEL"}
