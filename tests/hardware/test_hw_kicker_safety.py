@@ -75,7 +75,6 @@ def test_a_lost_done_costs_one_status_query_not_the_motion_timeout():
         link = KickerLink(emu.port, ack_timeout_s=0.3, motion_timeout_s=30.0)
         link.open()
         try:
-            emu.firmware.corrupt_replies(0)
             emu.firmware.drop_replies(1, verb="DONE")
             started = time.monotonic()
             link.kick(100)
