@@ -109,7 +109,8 @@ def test_echo_into_head_ends_when_head_exits(children):
 
 
 def test_table_into_a_closed_pipe_is_quiet(tmp_path):
-    """A log's table into `head -1`: the command ends with status 0 and nothing on stderr."""
+    """A log's table into `head -1`: the command ends with status 0 and nothing on stderr
+    (the behaviour `--json | head` always had, which the live echo now shares)."""
     events = [(T0 + k * 1000, f"CH{k:04d}", _step(k)) for k in range(3000)]  # > a pipe's 64 kB
     log = write_log(tmp_path / "many.lcmlog", events)
     proc = subprocess.run(f"{' '.join(lexlcm_cmd('spy', '--log', str(log)))} | head -1",
@@ -314,3 +315,16 @@ def test_enum_names_with_field_paths_too():
     echo = Echo("TRIAL_EVENT", fields=["event,reason"], out=out)
     echo("TRIAL_EVENT", sample_message(msgs.trial_event_t, 0).encode(), 0.0)
     assert out.getvalue().splitlines()[1:] == ["event: END (2)", "reason: REASON_KICKS_DONE (1)"]
+
+
+def test_every_command_into_a_closed_pipe_is_quiet(tmp_path):
+    """`lexlcm log info FILE | head -1`: lexlcm.cli turns a closed stdout into a quiet exit 0
+    for every command, not only spy."""
+    events = [(T0 + k * 1000, f"CH{k:04d}", _step(k)) for k in range(3000)]  # > a pipe's 64 kB
+    log = write_log(tmp_path / "many.lcmlog", events)
+    proc = subprocess.run(f"{' '.join(lexlcm_cmd('log', 'info', str(log)))} | head -1; "
+                          f"exit ${{PIPESTATUS[0]}}", shell=True, executable="/bin/bash",
+                          capture_output=True, text=True, env=child_env(), cwd=REPO, timeout=60)
+    assert proc.stdout.startswith("Files:")
+    assert proc.stderr == ""
+    assert proc.returncode == 0
