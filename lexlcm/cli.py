@@ -312,7 +312,7 @@ COMMANDS: dict[str, tuple[str, str, Callable[[argparse.ArgumentParser], None]]] 
     "driver": ("hardware_driver.node:main", "the real robot's driver: FireFly2 camera and kicker "
                "on the same channels as the world", _add_driver),
     "spy": ("lexlcm.tools.spy:main", "list channels with type, rate, bandwidth, gaps, errors; "
-            "or echo one", _add_spy),
+            "or echo one; or list the nodes (--nodes)", _add_spy),
     "record": ("lexlcm.tools.logtools:record_main", "record channels to a standard LCM log",
                _add_record),
     "replay": ("lexlcm.nodes.replay_world:replay_main", "play an LCM log back onto the bus, "
