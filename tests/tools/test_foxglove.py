@@ -155,6 +155,7 @@ async def _first_messages(port: int, topics: list[str], timeout_s: float
 
 @pytest.mark.udpm
 def test_live_server_sends_the_camera_frame_published_on_lcm(children):
+    pytest.importorskip("websockets", reason="websockets is in the test extra")
     url = udpm_url(7688)
     port = 18765
     server = Listener("foxglove", "--url", url, "--port", str(port), "--duration", "25",
