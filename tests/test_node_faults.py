@@ -243,6 +243,7 @@ def test_latest_only_delivers_the_newest_and_counts_the_rest():
     node.subscribe(LABEL, label_t, lambda ch, m: latest.append(m.seq), queue="latest")
     for seq in range(1, 6):
         label = label_t()
+        label.word = "ball"  # a LABEL word is never empty (else malformed)
         label.seq = seq
         node.publish(LABEL, label)
 
@@ -251,6 +252,7 @@ def test_latest_only_delivers_the_newest_and_counts_the_rest():
     assert (node.counters[LABEL].delivered, node.counters[LABEL].dropped_latest) == (1, 4)
 
     label = label_t()
+    label.word = "ball"  # a LABEL word is never empty (else malformed)
     label.seq = 6
     node.publish(LABEL, label)
     node.spin_once(0)
@@ -270,6 +272,7 @@ def test_deep_queue_survives_a_burst_that_lcms_default_queue_drops(unique_prefix
     publisher = lcm.LCM(udpm_test_url)
     for seq in range(count):
         label = label_t()
+        label.word = "ball"  # a LABEL word is never empty (else malformed)
         label.seq = seq
         publisher.publish(node.full_channel(LABEL), label.encode())
     time.sleep(0.5)  # not spinning: let LCM's receive thread queue the burst
@@ -292,6 +295,7 @@ def test_latest_only_is_bounded_by_the_lcm_queue_capacity(unique_prefix, udpm_te
     publisher = lcm.LCM(udpm_test_url)
     for seq in range(50):
         label = label_t()
+        label.word = "ball"  # a LABEL word is never empty (else malformed)
         label.seq = seq
         publisher.publish(node.full_channel(LABEL), label.encode())
     time.sleep(0.5)  # not spinning: LCM's queue fills at 5 and drops the rest
@@ -495,6 +499,7 @@ def test_node_opens_the_url_from_the_environment(monkeypatch):
         got: list[int] = []
         node.subscribe(LABEL, label_t, lambda ch, m: got.append(m.seq))
         label = label_t()
+        label.word = "ball"  # a LABEL word is never empty (else malformed)
         label.seq = 3
         node.publish(LABEL, label)
         node.spin_once(0)
@@ -551,6 +556,7 @@ def test_prefixes_isolate_channels_and_names_are_not_patterns():
     robot1.subscribe("A.B", label_t, lambda ch, m: dotted.append(m.seq))
     for channel, seq in ((LABEL, 1), ("AxB", 2), ("A.B", 3)):
         label = label_t()
+        label.word = "ball"  # a LABEL word is never empty (else malformed)
         label.seq = seq
         robot1.publish(channel, label)
     drain(lc)
