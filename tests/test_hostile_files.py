@@ -223,7 +223,7 @@ def test_config_check_and_show_do_not_run_an_import(importing_config):
 
 
 def test_run_warns_before_the_import_runs(importing_config, tmp_path):
-    config, mark = importing_config
+    config, _ = importing_config
     a_file = tmp_path / "a_file"
     a_file.write_text("x")  # --out refused: the run stops after the config is loaded
     proc = with_path(config.parent, "run", str(config), "--out", str(a_file), "--quiet")
