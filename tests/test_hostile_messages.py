@@ -182,3 +182,68 @@ def test_an_empty_label_word_is_refused(bus, word):
     assert learner.node.counters[LABEL].decode_errors == 1
     with pytest.raises(MessageError, match="empty word"):
         conv.label_from_msg(label(1, word))
+
+
+TINY = """\
+extends: default
+experiment:
+  phase1_trials: 4
+  phase1_blocks: [1]
+  phase2_repetitions: 1
+  phase3_trials: 1
+  test_images_per_object: 2
+"""
+
+
+@pytest.mark.udpm
+@pytest.mark.timeout(300)
+def test_a_run_with_a_forged_label_learns_every_genuine_one_and_exits_non_zero(
+        tmp_path, udpm_test_url, unique_prefix):
+    """Item 1, end to end: a run so attacked learnt only one word and the forged one, exit 0."""
+    import json
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from lexlcm.bus.node import LEARNER_STATUS
+    from lexlcm.msgs import learner_status_t
+
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY + f"lcm:\n  url: {udpm_test_url!r}\n  prefix: {unique_prefix!r}\n")
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "lexlcm", "run", str(config), "--out",
+                             str(out), "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            cwd=Path(__file__).resolve().parents[1])
+    lc = lcm.LCM(udpm_test_url)
+    seen = {"frame": None, "words": []}
+
+    def on_frame(channel, data):
+        seen["frame"] = camera_frame_t.decode(data).frame_seq
+
+    def on_status(channel, data):
+        seen["words"] = list(learner_status_t.decode(data).labels)
+
+    lc.subscribe(unique_prefix + CAMERA, on_frame)
+    lc.subscribe(unique_prefix + LEARNER_STATUS, on_status)
+    try:
+        deadline = time.monotonic() + 120
+        while "forged" not in seen["words"] and time.monotonic() < deadline:
+            lc.handle_timeout(200)
+            if seen["frame"] is not None:  # about a frame the learner holds (a trial's)
+                lc.publish(unique_prefix + LABEL, label(2**63 - 1, "forged",
+                                                        seen["frame"]).encode())
+        assert "forged" in seen["words"], "the forged label was never learnt"
+        stdout, stderr = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, stdout + stderr[-3000:]
+    events = [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+    labels = [e for e in events if e["event"] == "label"]
+    assert len(labels) == 4  # every genuine label was learnt, after the forged one
+    assert set(labels[-1]["labels"]) == {"forged", "ball", "box", "cylinder", "car"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert any("words no object has: ['forged']" in e for e in summary["errors"]), summary
+    assert "lexlcm run: error: the learner learnt words no object has" in stderr

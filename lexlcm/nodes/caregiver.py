@@ -456,6 +456,24 @@ class Caregiver:
                     "(another publisher on LABEL?)")
         return None
 
+    def teaching_problem(self, labels_taught: int) -> str | None:
+        """Whether the learner learnt more (or other) labels than were given (None: no).
+
+        Checked once the run is over, from the last LEARNER_STATUS: a forged LABEL
+        learnt between two of this caregiver's escapes :meth:`label_problem`.
+        """
+        s = self.status
+        if s is None:
+            return None
+        strange = [w for w in s["labels"] if w not in set(self.words.values())]
+        if strange:
+            return (f"the learner learnt words no object has: {conv.cut(strange)} "
+                    "(another publisher on LABEL?)")
+        if s["labels_given"] != labels_taught:
+            return (f"the learner counts {s['labels_given']} labels learnt, "
+                    f"{labels_taught} were given")
+        return None
+
     def learner_errors(self) -> list[str]:
         """Errors the learner counts in its last heartbeat (checkpoints not written)."""
         peer = self.monitor.peers().get("learner")
@@ -557,7 +575,10 @@ class Caregiver:
                             training_objects=exp["training_objects"], labels=self.words,
                             first_block={n: exp["phase1_blocks"][0] if exp["phase1_blocks"] else 0
                                          for n in exp["training_objects"]})
-        errors = [e.get("error") for e in read_events(self.events_path) if e.get("error")]
+        events = read_events(self.events_path)
+        errors = [e.get("error") for e in events if e.get("error")]
+        teaching = self.teaching_problem(sum(e["event"] == "label" for e in events))
+        errors += [teaching] if teaching else []
         errors += self.learner_errors()
         if errors:
             summary["errors"] = errors
