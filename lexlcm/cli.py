@@ -246,6 +246,8 @@ def _add_report(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, metavar="PREFIX",
                    help="write PREFIX.md, PREFIX.json and the plot PREFIX_fig13.png "
                         "(default: DIR/report for the first DIR)")
+    p.add_argument("--note", default=None, metavar="TEXT",
+                   help="a paragraph under the title: where the runs came from (commit, command)")
 
 
 def _add_bench(p: argparse.ArgumentParser) -> None:

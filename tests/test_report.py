@@ -16,7 +16,7 @@ from lexlcm.config.loader import load_config
 from lexlcm.errors import LexlcmError
 from lexlcm.experiment import report
 from lexlcm.experiment.report import (aggregate, build_report, config_identity, load_runs,
-                                      object_set_name, run_row, to_markdown, write_report)
+                                      object_set_name, run_row, to_json, to_markdown, write_report)
 
 NEW = ("new_ball", "new_box", "new_cylinder", "new_car")
 
@@ -339,3 +339,14 @@ def test_a_run_with_neither_config_nor_tag_names_the_missing_file(tmp_path):
     with pytest.raises(LexlcmError, match=re.escape(f"{run / 'config.yaml'}: cannot read")):
         load_runs([tmp_path])
 
+
+
+def test_a_note_says_where_the_runs_came_from(tmp_path):
+    write_run(tmp_path / "runs" / "s0", summary(0))
+    runs, unfinished = load_runs([tmp_path / "runs"])
+    note = "The evaluation sweep of commit abc1234: `lexlcm sweep --preset evaluation`."
+    rep = build_report(runs, unfinished, note=note)
+    lines = to_markdown(rep).splitlines()
+    assert lines[:3] == ["# lexlcm report", "", note]
+    assert json.loads(to_json(rep))["note"] == note
+    assert to_markdown(build_report(runs, unfinished)).splitlines()[2] != note

@@ -361,11 +361,13 @@ def failure(row: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def build_report(runs: Sequence[Run], unfinished: Sequence[str] = (),
-                 sources: Sequence[str] = ()) -> dict[str, Any]:
-    """The whole report as one JSON-able mapping (what ``--out PREFIX.json`` holds)."""
+                 sources: Sequence[str] = (), note: str = "") -> dict[str, Any]:
+    """The whole report as one JSON-able mapping (what ``--out PREFIX.json`` holds);
+    ``note`` says where the runs came from (printed under the title)."""
     rows = [run_row(r.summary, config=r.config, objects=r.objects, directory=r.directory,
                     seed=r.seed) for r in runs]
     return {
+        "note": note,
         "sources": list(sources),
         "thresholds": {"consistency_min": CONSISTENCY_MIN, "success_min": SUCCESS_MIN,
                        "success_trial": SUCCESS_TRIAL, "final_trial": FINAL_TRIAL},
@@ -436,6 +438,8 @@ def to_markdown(report: Mapping[str, Any], figure: str | None = None) -> str:
     groups = report["groups"]
     n_runs = sum(g["runs"] for g in groups)
     lines = ["# lexlcm report", ""]
+    if report.get("note"):
+        lines += [report["note"], ""]
     sources = ", ".join(f"`{s}`" for s in report["sources"])
     lines.append(f"{n_runs} run{'s' if n_runs != 1 else ''} in {len(groups)} "
                  f"group{'s' if len(groups) != 1 else ''} (config / object set)"
@@ -544,7 +548,8 @@ def write_report(report: Mapping[str, Any], prefix: str | Path) -> list[Path]:
 
 def main(args) -> int:
     runs, unfinished = load_runs(args.dirs)
-    report = build_report(runs, unfinished, sources=[str(d) for d in args.dirs])
+    report = build_report(runs, unfinished, sources=[str(d) for d in args.dirs],
+                          note=getattr(args, "note", None) or "")
     prefix = Path(args.out) if args.out else Path(args.dirs[0]) / "report"
     written = write_report(report, prefix)
     print(to_markdown(report), end="")
