@@ -146,15 +146,20 @@ def read_yaml_file(path: Path, shown: str, what: str = "YAML file") -> Any:
     _check_shape(text, shown)
     try:
         value = yaml.safe_load(io.StringIO(text))
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        problem = (e.problem or e.context or "invalid YAML").strip()
-        raise ConfigError(f"YAML syntax error: {problem[:120]}", source=shown,
-                          line=None if mark is None else mark.line + 1) from e
     except yaml.YAMLError as e:
-        raise ConfigError(f"YAML error: {type(e).__name__}", source=shown) from e
+        raise _yaml_error(e, shown) from e
     _check_expanded_size(value, shown)
     return value
+
+
+def _yaml_error(e: yaml.YAMLError, shown: str) -> ConfigError:
+    """A YAML parser's error as one line naming the file and the line (the problem cut short)."""
+    if isinstance(e, yaml.MarkedYAMLError):
+        mark = e.problem_mark or e.context_mark
+        problem = (e.problem or e.context or "invalid YAML").strip()
+        return ConfigError(f"YAML syntax error: {problem[:120]}", source=shown,
+                           line=None if mark is None else mark.line + 1)
+    return ConfigError(f"YAML error: {type(e).__name__}", source=shown)
 
 
 def _utf8_text(data: bytes, shown: str, what: str) -> str:
@@ -196,13 +201,8 @@ def _check_shape(text: str, shown: str) -> None:
                                       line=line)
             elif isinstance(event, yaml.CollectionEndEvent):
                 depth -= 1
-    except yaml.MarkedYAMLError as e:
-        mark = e.problem_mark or e.context_mark
-        problem = (e.problem or e.context or "invalid YAML").strip()
-        raise ConfigError(f"YAML syntax error: {problem[:120]}", source=shown,
-                          line=None if mark is None else mark.line + 1) from e
     except yaml.YAMLError as e:
-        raise ConfigError(f"YAML error: {type(e).__name__}", source=shown) from e
+        raise _yaml_error(e, shown) from e
 
 
 def _check_expanded_size(value: Any, shown: str) -> None:
