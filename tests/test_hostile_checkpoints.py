@@ -19,6 +19,7 @@ from lexlcm.core.learner import CURRENT, PREVIOUS, Learner, load_tree
 from lexlcm.errors import CheckpointError
 from lexlcm.nodes.caregiver import Caregiver
 from lexlcm.nodes.learner import LearnerNode, resolve_checkpoint
+from short_runs import short_run_yaml
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -146,15 +147,7 @@ def test_a_full_disk_is_one_line_and_keeps_the_last_good_checkpoint(results):
     assert Learner.load(out / "checkpoint").trials_done == 1
 
 
-TINY = """\
-extends: default
-experiment:
-  phase1_trials: 4
-  phase1_blocks: [1]
-  phase2_repetitions: 1
-  phase3_trials: 1
-  test_images_per_object: 2
-"""
+TINY = short_run_yaml(phase3_trials=1, test_images_per_object=2)
 
 
 @pytest.mark.timeout(300)

@@ -21,6 +21,7 @@ from lexlcm.errors import MessageError
 from lexlcm.msgs import camera_frame_t, label_t, step_result_t
 from lexlcm.nodes.caregiver import Caregiver
 from lexlcm.nodes.learner import LABEL_SEQ_WINDOW, LearnerNode
+from short_runs import short_run_yaml
 
 GREEN = (37, 131, 46)
 
@@ -184,15 +185,7 @@ def test_an_empty_label_word_is_refused(bus, word):
         conv.label_from_msg(label(1, word))
 
 
-TINY = """\
-extends: default
-experiment:
-  phase1_trials: 4
-  phase1_blocks: [1]
-  phase2_repetitions: 1
-  phase3_trials: 1
-  test_images_per_object: 2
-"""
+TINY = short_run_yaml(phase3_trials=1, test_images_per_object=2)
 
 
 @pytest.mark.udpm

@@ -14,16 +14,9 @@ from lexlcm.config.loader import load_config
 from lexlcm.experiment.protocol import read_events
 from lexlcm.nodes.learner import LearnerNode
 from lexlcm.nodes.replay_world import LogWorld, read_recorded_trials, replay_trials
+from short_runs import short_run_yaml
 
-SHORT = """\
-extends: default
-experiment:
-  phase1_trials: 8
-  phase1_blocks: [2]
-  phase2_repetitions: 1
-  phase3_trials: 1
-  test_images_per_object: 1
-"""
+SHORT = short_run_yaml(phase1_trials=8, phase1_blocks=2, phase3_trials=1, test_images_per_object=1)
 
 
 @pytest.fixture(scope="module")

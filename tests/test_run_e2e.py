@@ -12,16 +12,9 @@ import yaml
 
 from lexlcm.config.loader import load_config
 from lexlcm.experiment.protocol import read_events
+from short_runs import short_run_yaml
 
-TINY = """\
-extends: default
-experiment:
-  phase1_trials: 4
-  phase1_blocks: [1]
-  phase2_repetitions: 1
-  phase3_trials: 2
-  test_images_per_object: 3
-"""
+TINY = short_run_yaml()
 
 SUMMARY_KEYS = {"seed", "modules", "object_module", "module_consistency", "hebbian_bijection",
                 "success", "trials_to_80", "wall_seconds"}

@@ -1,7 +1,7 @@
 """``lexlcm sweep`` (issue 18): runs at once, a killed sweep resumed, Ray, bad arguments;
 and the plain progress lines of ``lexlcm run`` and ``lexlcm sweep`` off a terminal.
 
-The runs are shortened (SHORT, the e2e tests' TINY) and run as real processes over udpm.
+The runs are shortened (tests/short_runs.py) and run as real processes over udpm.
 """
 
 from __future__ import annotations
@@ -21,16 +21,9 @@ from lexlcm import cli
 from lexlcm.config.loader import load_config
 from lexlcm.experiment.run import PLAIN_PROGRESS_PERIOD_S, _one_line, _ProgressMonitor
 from lexlcm.experiment.sweep import PRESETS, finished_summary, plan
+from short_runs import short_run_yaml
 
-SHORT = """\
-extends: default
-experiment:
-  phase1_trials: 4
-  phase1_blocks: [1]
-  phase2_repetitions: 1
-  phase3_trials: 2
-  test_images_per_object: 3
-"""
+SHORT = short_run_yaml()
 
 
 def write_config(directory: Path) -> Path:

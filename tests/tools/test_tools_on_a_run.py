@@ -12,22 +12,14 @@ import sys
 from pathlib import Path
 
 import pytest
+from short_runs import short_run_yaml
 from toolhelpers import REPO, child_env, json_lines, run_lexlcm
 
 pytestmark = pytest.mark.udpm
 
-#: The shortened experiment of tests/test_run_e2e.py (TINY), on a multicast port of its own.
-TINY_ON_ITS_PORT = """\
-extends: default
-experiment:
-  phase1_trials: 4
-  phase1_blocks: [1]
-  phase2_repetitions: 1
-  phase3_trials: 2
-  test_images_per_object: 3
-lcm:
-  url: "udpm://239.255.76.67:{port}?ttl=0&recv_buf_size=2097152"
-"""
+#: The shortened experiment (tests/short_runs.py), on a multicast port of its own.
+TINY_ON_ITS_PORT = short_run_yaml() + ('lcm:\n  url: "udpm://239.255.76.67:{port}?ttl=0&'
+                                     'recv_buf_size=2097152"\n')
 
 
 def _recorded_run(tmp: Path, port: int, *extra: str) -> Path:
