@@ -222,11 +222,15 @@ def test_a_run_with_a_forged_label_learns_every_genuine_one_and_exits_non_zero(
     lc.subscribe(unique_prefix + LEARNER_STATUS, on_status)
     try:
         deadline = time.monotonic() + 120
+        attempt = 0
         while "forged" not in seen["words"] and time.monotonic() < deadline:
             lc.handle_timeout(200)
             if seen["frame"] is not None:  # about a frame the learner holds (a trial's)
-                lc.publish(unique_prefix + LABEL, label(2**63 - 1, "forged",
+                # A seq at the top of the range, a new one each time: a label about a
+                # frame in which the object was lost is used up without a word learnt.
+                lc.publish(unique_prefix + LABEL, label(2**63 - 1 - attempt, "forged",
                                                         seen["frame"]).encode())
+                attempt += 1
         assert "forged" in seen["words"], "the forged label was never learnt"
         stdout, stderr = proc.communicate(timeout=240)
     finally:

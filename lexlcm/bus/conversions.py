@@ -123,6 +123,11 @@ def query_to_msg(rgb: np.ndarray | None, query_id: int, *, digest: str = "") -> 
     return msg
 
 
+def names_by_digest(frame: camera_frame_t) -> bool:
+    """The query's frame is empty: the query names an image sent before by its digest."""
+    return frame.width == frame.height == frame.size == 0 and not frame.data
+
+
 def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY"
                    ) -> tuple[int, str, np.ndarray | None]:
     """``(query_id, digest, rgb)``; ``rgb`` is None when the query names an image by digest.
@@ -133,10 +138,10 @@ def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY"
     """
     digest = msg.image_digest
     if digest and not _DIGEST.fullmatch(digest):
-        raise MessageError(f"{channel}: query {msg.query_id}: image_digest {digest[:40]!r} "
+        raise MessageError(f"{channel}: query {msg.query_id}: image_digest {cut(digest)} "
                            "is not 32 lowercase hex characters")
     frame = msg.frame
-    if frame.width == frame.height == frame.size == 0 and not frame.data:
+    if names_by_digest(frame):
         if not digest:
             raise MessageError(f"{channel}: query {msg.query_id} has neither pixels nor a digest")
         return int(msg.query_id), digest, None
@@ -306,10 +311,7 @@ def _frame_problems(msg: camera_frame_t) -> list[str | None]:
 
 
 def _query_problems(msg: label_query_t) -> list[str | None]:
-    frame = msg.frame
-    if frame.width == frame.height == frame.size == 0 and not frame.data:
-        return []  # names an image by digest
-    return _frame_problems(frame)
+    return [] if names_by_digest(msg.frame) else _frame_problems(msg.frame)
 
 
 def _label_problems(msg: label_t) -> list[str | None]:
