@@ -7,6 +7,26 @@ Always chain with ``raise ... from e`` so the cause stays available to ``--debug
 
 from __future__ import annotations
 
+import reprlib
+from typing import Any
+
+#: Characters of a value an error message echoes: a hostile value stays one short line.
+SHOWN_CHARS = 40
+_SHORT_REPR = reprlib.Repr()  # (keyword arguments only from Python 3.12)
+_SHORT_REPR.maxlevel = 3
+_SHORT_REPR.maxlist = _SHORT_REPR.maxtuple = _SHORT_REPR.maxdict = _SHORT_REPR.maxset = 6
+_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = SHOWN_CHARS
+
+
+def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
+    """``repr(value)`` cut to ``limit`` characters, for error messages that echo input.
+
+    Built by :mod:`reprlib`, which stops at a few items and levels, so a huge value
+    (a list of millions from a YAML alias) costs no more than a small one.
+    """
+    text = repr(value[: limit + 1]) if isinstance(value, str) else _SHORT_REPR.repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
 
 class LexlcmError(Exception):
     """Base class of every error that the command line reports as one line."""

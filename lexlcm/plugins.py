@@ -35,12 +35,11 @@ import difflib
 import importlib
 import importlib.util
 import math
-import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from lexlcm.errors import ConfigError, PluginError
+from lexlcm.errors import ConfigError, PluginError, shown
 
 _REGISTRY: dict[str, dict[str, type["Plugin"]]] = {}
 
@@ -99,24 +98,6 @@ def _type_ok(kind: type, value: Any) -> bool:
     if kind is int:
         return isinstance(value, int) and not isinstance(value, bool)
     return isinstance(value, kind)
-
-
-#: Characters of a value an error message echoes: a hostile value stays one short line.
-SHOWN_CHARS = 40
-_SHORT_REPR = reprlib.Repr()  # (keyword arguments only from Python 3.12)
-_SHORT_REPR.maxlevel = 3
-_SHORT_REPR.maxlist = _SHORT_REPR.maxtuple = _SHORT_REPR.maxdict = _SHORT_REPR.maxset = 6
-_SHORT_REPR.maxstring = _SHORT_REPR.maxother = _SHORT_REPR.maxlong = SHOWN_CHARS
-
-
-def shown(value: Any, limit: int = SHOWN_CHARS) -> str:
-    """``repr(value)`` cut to ``limit`` characters, for error messages that echo input.
-
-    Built by :mod:`reprlib`, which stops at a few items and levels, so a huge value
-    (a list of millions from a YAML alias) costs no more than a small one.
-    """
-    text = repr(value[: limit + 1]) if isinstance(value, str) else _SHORT_REPR.repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_value(spec: Param, value: Any, *, key_path: str, source: str | None) -> Any:

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from lexlcm.errors import MessageError
+from lexlcm.errors import MessageError, shown
 from lexlcm.msgs import (
     camera_frame_t,
     heartbeat_t,
@@ -70,7 +70,7 @@ def check_frame(msg: camera_frame_t, *, channel: str = "CAMERA") -> None:
     """
     bpp = ENCODINGS.get(msg.encoding)
     if bpp is None:
-        raise MessageError(f"{channel}: unknown encoding {cut(msg.encoding)} "
+        raise MessageError(f"{channel}: unknown encoding {shown(msg.encoding)} "
                            f"(known: {', '.join(ENCODINGS)})")
     if msg.width <= 0 or msg.height <= 0 or msg.stride < msg.width * bpp \
             or msg.size != msg.stride * msg.height or len(msg.data) != msg.size:
@@ -138,7 +138,7 @@ def query_from_msg(msg: label_query_t, *, channel: str = "LABEL_QUERY"
     """
     digest = msg.image_digest
     if digest and not _DIGEST.fullmatch(digest):
-        raise MessageError(f"{channel}: query {msg.query_id}: image_digest {cut(digest)} "
+        raise MessageError(f"{channel}: query {msg.query_id}: image_digest {shown(digest)} "
                            "is not 32 lowercase hex characters")
     frame = msg.frame
     if names_by_digest(frame):
@@ -251,21 +251,11 @@ def label_from_msg(msg: label_t, *, channel: str = "LABEL") -> tuple[int, str, i
         MessageError: an empty (or blank) word; PROTOCOL.md: a word is never empty.
     """
     if not msg.word.strip():
-        raise MessageError(f"{channel}: label {msg.seq}: empty word {cut(msg.word)}")
+        raise MessageError(f"{channel}: label {msg.seq}: empty word {shown(msg.word)}")
     return int(msg.seq), msg.word, int(msg.frame_seq)
 
 
 # ------------------------------------------------------------------ value checks
-#: Echoed values are cut to this many characters (a hostile string stays one short line).
-ECHO_CHARS = 40
-
-
-def cut(value: Any) -> str:
-    """``repr(value)`` cut to :data:`ECHO_CHARS` characters (for messages that echo input)."""
-    text = repr(value)
-    return text if len(text) <= ECHO_CHARS else text[: ECHO_CHARS - 3] + "..."
-
-
 def _finite(name: str, value: float) -> str | None:
     return None if math.isfinite(value) else f"{name} is {value!r}, not a finite number"
 
@@ -315,7 +305,7 @@ def _query_problems(msg: label_query_t) -> list[str | None]:
 
 
 def _label_problems(msg: label_t) -> list[str | None]:
-    return [None if msg.word.strip() else f"empty word {cut(msg.word)}"]
+    return [None if msg.word.strip() else f"empty word {shown(msg.word)}"]
 
 
 def _answer_problems(msg: label_answer_t) -> list[str | None]:

@@ -20,7 +20,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from lexlcm import plugins
-from lexlcm.errors import ConfigError
+from lexlcm.errors import ConfigError, shown
 from lexlcm.plugins import Param, validate_params
 
 LCM_PARAMS: dict[str, Param] = {
@@ -221,7 +221,7 @@ def _check_relations(data: dict[str, Any], source_of) -> None:
         values = world[key]
         if len(values) != 3 or not all(math.isfinite(v) and low <= v <= high for v in values):
             bounds = "finite numbers" if low == -math.inf else f"numbers in [{low:g}, {high:g}]"
-            fail(f"world.{key}", f"expected 3 {bounds}, got {plugins.shown(values)}")
+            fail(f"world.{key}", f"expected 3 {bounds}, got {shown(values)}")
     if not any(world["light_direction"]):
         fail("world.light_direction", "expected a direction, got the zero vector")
     if world["camera_near_m"] >= world["camera_far_m"]:

@@ -44,8 +44,8 @@ from typing import Any
 from lexlcm.bus.transport import resolve_url, udpm_ttl
 from lexlcm.config.loader import Config, apply_override, load_from_args
 from lexlcm.config.schema import config_warnings
-from lexlcm.errors import CheckpointError, ConfigError, LexlcmError
-from lexlcm.plugins import imports_not_run, shown
+from lexlcm.errors import CheckpointError, ConfigError, LexlcmError, shown
+from lexlcm.plugins import imports_not_run
 
 CHILD_NAMES = ("world", "learner", "caregiver")
 

@@ -58,7 +58,7 @@ from lexlcm.bus.node import (
     Node,
 )
 from lexlcm.config.loader import Config, load_from_args
-from lexlcm.errors import ConfigError, LexlcmError, TransportError
+from lexlcm.errors import ConfigError, LexlcmError, TransportError, shown
 from lexlcm.experiment.protocol import (
     phase1_schedule,
     phase2_schedule,
@@ -448,10 +448,10 @@ class Caregiver:
         it too (a forged LABEL, docs/security.md) or the frame showed no object.
         """
         if label.word not in status["labels"]:
-            return (f"label {label.seq} {conv.cut(label.word)} was not learnt (the learner's "
-                    f"words: {conv.cut(status['labels'])})")
+            return (f"label {label.seq} {shown(label.word)} was not learnt (the learner's "
+                    f"words: {shown(status['labels'])})")
         if given_before is not None and status["labels_given"] != given_before + 1:
-            return (f"label {label.seq} {conv.cut(label.word)}: the learner counts "
+            return (f"label {label.seq} {shown(label.word)}: the learner counts "
                     f"{status['labels_given'] - given_before} labels learnt for it, not 1 "
                     "(another publisher on LABEL?)")
         return None
@@ -467,7 +467,7 @@ class Caregiver:
             return None
         strange = [w for w in s["labels"] if w not in set(self.words.values())]
         if strange:
-            return (f"the learner learnt words no object has: {conv.cut(strange)} "
+            return (f"the learner learnt words no object has: {shown(strange)} "
                     "(another publisher on LABEL?)")
         if s["labels_given"] != labels_taught:
             return (f"the learner counts {s['labels_given']} labels learnt, "
