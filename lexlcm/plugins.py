@@ -361,6 +361,7 @@ def _load_builtin_plugins() -> None:
 BUILTIN_PLUGIN_MODULES: tuple[str, ...] = (
     "lexlcm.core.features",
     "lexlcm.core.mmrl",
+    "lexlcm.core.bayes",
     "lexlcm.core.categorize",
     "lexlcm.core.hebbian",
     "lexlcm.core.label_policy",

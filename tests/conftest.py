@@ -92,6 +92,13 @@ def lcm_peer():
     return load_helper("lcm_peer")
 
 
+@pytest.fixture(scope="session")
+def synthetic():
+    """The ``tests/helpers/synthetic.py`` module: the four-object tabular world and the
+    schedule runner of the behaviour learners' tests."""
+    return load_helper("synthetic")
+
+
 class ChildProcess:
     """A helper script run with the venv's Python, talking line by line on stdin/stdout.
 

@@ -88,6 +88,9 @@ def test_a_resumed_learner_decides_as_one_never_interrupted(played):
     # the actions came from the random stream (epsilon-greedy): its state was restored too
     assert sum(len(s.actions) for s in summaries[3:]) > 3
     assert canonical(resumed.state_dict()) == canonical(straight.state_dict())
+    # the box of trial 5 is given the look of trial 1's box, stored before the save
+    assert resumed_summaries[2].look == summaries[1].look
+    assert [s.look for s in resumed_summaries] == [s.look for s in summaries[3:]]
 
 
 def test_the_checkpoint_holds_the_whole_state_as_json_and_npz(played):

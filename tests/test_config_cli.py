@@ -145,7 +145,8 @@ def test_main_without_command_prints_help(capsys):
 def test_default_config_is_table_1():
     data = load_config(None).data["learner"]
     assert data["behavior"]["gamma"] == 0.3
-    assert data["behavior"]["dq_threshold"] == 1.0
+    paper = load_config("paper").data["learner"]["behavior"]
+    assert (paper["type"], paper["gamma"], paper["dq_threshold"]) == ("multi_module_rl", 0.3, 1.0)
     for net in ("behavior_categorizer", "label_categorizer"):
         assert (data[net]["beta"], data[net]["alpha"], data[net]["w0"]) == (1.0, 0.99, 0.5)
     assert (data["association"]["delta_inc"], data["association"]["delta_dec"]) == (0.1, 0.1)

@@ -93,7 +93,7 @@ def test_summary_bijection_false_when_two_modules_share_a_label():
 
 
 def test_an_unidentified_trial_is_no_object_module_but_counts_against_consistency():
-    # module -1: a trial no module learnt (novel_margin); three of them outnumber
+    # module -1: a trial no module learnt (an undecided look); three of them outnumber
     # the box's module but cannot be its object's module
     events = [_trial("box", 1, 2), _trial("box", -1, 2), _trial("box", -1, 2),
               _trial("box", -1, 2), _trial("box", 1, 2), _trial("ball", -1, 2)]

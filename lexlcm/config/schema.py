@@ -57,24 +57,9 @@ LEARNER_PARAMS: dict[str, Param] = {
     "checkpoint": Param(bool, True, "write a checkpoint after every trial (lexlcm run --resume)"),
     "max_steps_per_trial": Param(int, 20, "the learner ends its side of a trial after this many steps",
                                  low=1),
-    "familiar_response": Param(float, 0.5,
-                               "the behaviour categoriser's choice is passed to the behaviour "
-                               "learner at a trial's start only when the object looks familiar: "
-                               "some unit of that category responds (eq. 8) at least this much",
-                               low=0.0, high=1.0),
-    "lookalikes_all_frames": Param(bool, False, "at a trial's end, the modules the object "
-                                   "looked like in any of its frames (not only the first) may "
-                                   "take a trial that no module explains"),
-    "unidentified_memory": Param(int, 0, "remember this many trials of unfamiliar-looking "
-                                 "objects that identified no behaviour (their frames and the "
-                                 "modules they contradicted); a later trial of an object that "
-                                 "looks like one of them goes to those modules only when no "
-                                 "other module explains it at least as well as novel_margin "
-                                 "asks (0 = off)", low=0, high=1000),
-    "relearn_repeats": Param(int, 0, "when a trial's behaviour decisively contradicts the "
-                             "photometric choice it started with, train the behaviour "
-                             "categoriser on each frame up to this many more times, until it "
-                             "agrees (0 = the paper's single presentation)", low=0, high=100),
+    "same_look": Param(float, 0.05, "two trials have one look (one object, for the behaviour "
+                       "learner) when a frame of one lies within this chi-square distance "
+                       "(eq. 14) of a frame of the other", low=0.0),
 }
 
 EXPERIMENT_PARAMS: dict[str, Param] = {

@@ -28,7 +28,14 @@ and, at any time between trials::
 
 When the behaviour categoriser (B) learns: at the end of each trial every frame
 in which the object was found is trained with the module that the trial was
-assigned to (the identification of A labels the photometric features).
+assigned to (the identification of A labels the photometric features). A
+behaviour learner that revises earlier assignments (``bayesian_modules``) gets the
+categoriser rebuilt from every stored frame under its trial's module now.
+
+Looks: the learner tells the behaviour learner which trials look alike. A trial
+has the look of the earlier trials that one of its frames lies within the
+behaviour categoriser's unit width ``sigma`` of (chi-square, eq. 14: views of
+one object lie closer than that, different objects farther), else a look of its own.
 When the Hebbian network (D) learns: with ``learn_on: label`` (default) when
 the caregiver gives a word, between the label just taught and the behaviour
 that the behaviour categoriser selects for the same frame; with ``learn_on:
@@ -50,7 +57,7 @@ import numpy as np
 from lexlcm import plugins
 from lexlcm.core.distance import chi_square_to_many
 from lexlcm.core.features import Percept
-from lexlcm.errors import CheckpointError, ConfigError
+from lexlcm.errors import CheckpointError
 
 N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
 ACTION_NAMES = ("kick", "circle_cw", "circle_ccw")
@@ -78,14 +85,10 @@ class TrialSummary:
     actions: list[int]
     states: list[int]
     frames_trained: int
-    #: the modules the first frame looked like, best first (absent in older checkpoints)
-    lookalikes: list[int] = field(default_factory=list)
-    #: with ``lookalikes_all_frames``: the modules only later frames looked like
-    later_lookalikes: list[int] = field(default_factory=list)
-    #: with ``unidentified_memory``: the modules an earlier, unidentified trial of an
-    #: object that looked the same contradicted (they take this trial only when no
-    #: other module explains it)
-    excluded: list[int] = field(default_factory=list)
+    #: the learner's id of what the object looked like (trials of one look are one object)
+    look: int = -1
+    #: the module is decided (False: the behaviour learner's tentative guess)
+    decided: bool = True
 
 
 @dataclass
@@ -132,17 +135,9 @@ class Learner:
         self.policy = plugins.build("label_policy", config["label_policy"],
                                     key_path="learner.label_policy")
         self.max_steps_per_trial = int(config.get("max_steps_per_trial", 20))
-        self.familiar_response = float(config.get("familiar_response", 0.5))
-        self.relearn_repeats = int(config.get("relearn_repeats", 0))
-        self.lookalikes_all_frames = bool(config.get("lookalikes_all_frames", False))
-        self.unidentified_memory = int(config.get("unidentified_memory", 0))
-        if self.unidentified_memory and not hasattr(self.behavior_net, "sigma"):
-            raise ConfigError("needs a behaviour categoriser with a unit width 'sigma' "
-                              "(frames are matched by eq. 8)",
-                              key_path="learner.unidentified_memory")
-        #: the last ``unidentified_memory`` trials of unfamiliar objects that identified
-        #: nothing: (their frames (F, D), the modules they contradicted), oldest first
-        self._unidentified: list[tuple[np.ndarray, list[int]]] = []
+        self.same_look = float(config.get("same_look", 0.05))
+        #: every trial with transitions: its frames (F, D) and its look
+        self._trial_store: list[tuple[np.ndarray, int]] = []
         self.words: list[str] = []
         self.trials_done = 0
         self.labels_given = 0
@@ -156,8 +151,7 @@ class Learner:
         self._trial_rewards: list[float] = []
         self._trial_actions: list[int] = []
         self._trial_states: list[int] = []
-        self._suggested: int | None = None
-        self._lookalikes: list[int] = []
+        self._look: int | None = None
         self.last_summary: TrialSummary | None = None
 
     # ----------------------------------------------------------------- trials
@@ -169,22 +163,15 @@ class Learner:
         self.in_trial = True
         self._trial_features = []
         self._trial_rewards, self._trial_actions, self._trial_states = [], [], []
-        self._suggested = None
-        lookalikes: list[int] = []
+        photometric = np.zeros(0)
+        self._look = None
         if percept.found:
             self._capture(percept.features)
-            # the modules whose objects this one looks like, best first (section 2.4)
-            lookalikes = self._lookalikes_of([percept.features])
-            choice = self.behavior_net.classify(percept.features)
-            # Section 2.3.1: before any transition the module is chosen photometrically.
-            # Only a familiar-looking object is trusted to its category: the behaviour
-            # learner gives the suggested module the benefit of the doubt, which must
-            # not let an unfamiliar object join the least unlike module.
-            if choice is not None and choice[0] in lookalikes:
-                self._suggested = int(choice[0])
+            # Section 2.3.1: before any transition the module is chosen photometrically
+            photometric = self.behavior_net.outputs(percept.features)
+            self._look = self._look_of([percept.features])
         self._state = percept.state
-        self._lookalikes = lookalikes
-        self.behavior.begin_trial(self._suggested, lookalikes)
+        self.behavior.begin_trial(photometric, self._look)
         return percept
 
     @property
@@ -219,48 +206,29 @@ class Learner:
         """Assign the trial to a module (A), re-plan, and train the behaviour net (B)."""
         if not self.in_trial:
             raise RuntimeError("end_trial() outside a trial")
-        later: list[int] = []
-        if self.lookalikes_all_frames and self._trial_features:
-            # the robot has seen the object from other sides since the first frame
-            later = [k for k in self._lookalikes_of(self._trial_features)
-                     if k not in self._lookalikes]
-        # An object that looks like nothing learnt (no suggestion, no lookalike in any
-        # frame) and like a remembered unidentified trial is that trial's object: the
-        # behaviours that trial contradicted yield to any other that explains this one
-        # (unidentified_memory).
-        unfamiliar = (self.unidentified_memory > 0 and self._suggested is None
-                      and not self._lookalikes and not later and bool(self._trial_features))
-        same = self._remembered(self._trial_features) if unfamiliar else []
-        excluded = sorted({m for i in same for m in self._unidentified[i][1]})
-        result = self.behavior.end_trial(later, excluded)
+        look = self._look_of(self._trial_features) if self._trial_features else None
+        if look is None:
+            look = 1 + max((g for _, g in self._trial_store), default=-1)
+        suggested = getattr(self.behavior, "suggested_module", None)
+        result = self.behavior.end_trial(look)
         module = int(result.module)
-        reliability = np.asarray(result.reliability, dtype=np.float64)
-        if unfamiliar:
-            self._remember(module, reliability, same)
-        # decisive: a module was made, one module alone fits, or none fits and the
-        # trial went to a lookalike module that had no evidence in it
-        decisive = bool(result.created) or int(np.sum(reliability >= 0.0)) <= 1
-        # B (section 2.4): the trial's frames are categorised by the identified behaviour.
-        # When the behaviour decisively contradicts the photometric choice the trial
-        # started with (the suggested module was rejected and one module alone fits),
-        # the categoriser is trained until it agrees (at most relearn_repeats more
-        # presentations a frame): one decisive roll of a car that looked like "the
-        # box" must outweigh the many slides that could not tell the two apart.
-        contradicted = decisive and self._suggested is not None and module != self._suggested
-        # a trial no module learnt (unidentified, or empty before any module exists)
-        # tells the categoriser nothing
-        for x in (self._trial_features if module >= 0 else []):
-            self.behavior_net.train(x, module)
-            for _ in range(self.relearn_repeats if contradicted else 0):
-                best = self.behavior_net.classify(x)
-                if best is not None and best[0] == module:
-                    break
+        if result.n_transitions:
+            frames = (np.stack(self._trial_features) if self._trial_features
+                      else np.zeros((0, self.features.dim)))
+            self._trial_store.append((frames, look))
+        if result.renumber is not None:
+            self._renumber_behaviors(result.renumber)
+        if result.revised:
+            self._rebuild_behavior_net()
+        elif result.decided and module >= 0:
+            # B (section 2.4): the trial's frames are categorised by the identified behaviour
+            for x in self._trial_features:
                 self.behavior_net.train(x, module)
         self.hebbian.resize(self.behavior.n_modules, len(self.words))
         summary = TrialSummary(
             trial=self.trials_done, module=module, created=bool(result.created),
-            suggested_module=self._suggested, lookalikes=list(self._lookalikes),
-            later_lookalikes=later, excluded=excluded,
+            suggested_module=suggested, look=look,
+            decided=bool(result.decided),
             n_modules=int(self.behavior.n_modules),
             reliability=[float(v) for v in np.asarray(result.reliability).ravel()],
             action_value_error=[float(v) for v in np.asarray(result.action_value_error).ravel()],
@@ -274,36 +242,36 @@ class Learner:
         self.last_summary = summary
         return summary
 
-    def _remembered(self, frames: list[np.ndarray]) -> list[int]:
-        """Indices of the remembered unidentified trials that some of ``frames`` looks
-        like: a unit centred on one of their frames would respond (eq. 8, with the
-        behaviour categoriser's sigma) at least ``familiar_response``."""
-        if not self._unidentified:
-            return []
-        sigma = float(self.behavior_net.sigma)
-        # eq. (8) >= familiar_response  <=>  d <= sigma sqrt(-2 ln familiar_response)
-        reach = sigma * np.sqrt(-2.0 * np.log(self.familiar_response)) \
-            if self.familiar_response > 0.0 else np.inf
-        return [i for i, (stored, _) in enumerate(self._unidentified)
-                if any(float(chi_square_to_many(x, stored).min()) <= reach for x in frames)]
+    def _look_of(self, frames: list[np.ndarray]) -> int | None:
+        """The look of the stored trial with a frame nearest to one of ``frames``, if
+        that is within ``same_look`` (chi-square, eq. 14)."""
+        best, best_d = None, self.same_look
+        for stored, look in self._trial_store:
+            if len(stored):
+                d = min(float(chi_square_to_many(x, stored).min()) for x in frames)
+                if d <= best_d:
+                    best, best_d = look, d
+        return best
 
-    def _remember(self, module: int, reliability: np.ndarray, same: list[int]) -> None:
-        """Update the memory of unidentified trials after a trial of an unfamiliar object."""
-        if module >= 0:
-            # identified (or a new module made): its look is now learnt (B)
-            self._unidentified = [e for i, e in enumerate(self._unidentified) if i not in same]
-        elif self._trial_actions:
-            contradicted = [int(m) for m in np.flatnonzero(reliability < 0.0)]
-            self._unidentified.append((np.stack(self._trial_features), contradicted))
-            del self._unidentified[:-self.unidentified_memory]
+    def _renumber_behaviors(self, renumber: list[int]) -> None:
+        """Carry the Hebbian weights of the behaviours the behaviour learner kept over
+        to their new indices; a behaviour it removed loses its weights."""
+        old = np.asarray(self.hebbian.weights, dtype=np.float64)
+        weights = np.zeros((self.behavior.n_modules, old.shape[1]))
+        for k, j in enumerate(renumber):
+            if j >= 0 and k < old.shape[0]:
+                weights[j] = old[k]
+        self.hebbian.load_state_dict({"weights": weights})
 
-    def _lookalikes_of(self, frames: list[np.ndarray]) -> list[int]:
-        """The modules whose units answer some frame at least ``familiar_response``,
-        best match first (section 2.4: photometric similarity)."""
-        best = [max(self.behavior_net.familiarity(x, k) for x in frames)
-                for k in range(self.behavior.n_modules)]
-        return sorted((k for k, f in enumerate(best) if f >= self.familiar_response),
-                      key=lambda k: -best[k])
+    def _rebuild_behavior_net(self) -> None:
+        """B afresh: every stored frame trained, in trial order, under its trial's module
+        now (a trial whose module is undecided teaches nothing)."""
+        self.behavior_net = plugins.build("categorizer", self.config["behavior_categorizer"],
+                                          key_path="learner.behavior_categorizer",
+                                          dim=self.features.dim)
+        for (frames, _), module in zip(self._trial_store, self.behavior.trial_modules()):
+            for x in frames if module >= 0 else ():
+                self.behavior_net.train(x, module)
 
     def _capture(self, x: np.ndarray) -> None:
         """A frame in which the object was found: keep it for B; D in capture mode."""
@@ -394,16 +362,14 @@ class Learner:
             "meta": dict(self.meta),
             "in_trial": self.in_trial,
             "state": self._state,
-            "suggested": self._suggested,
-            "lookalikes": list(self._lookalikes),
+            "look": self._look,
             "trial_features": (np.stack(self._trial_features) if self._trial_features
                                else np.zeros((0, self.features.dim))),
             "trial_rewards": list(self._trial_rewards),
             "trial_actions": list(self._trial_actions),
             "trial_states": list(self._trial_states),
             "last_summary": None if self.last_summary is None else asdict(self.last_summary),
-            "unidentified": [{"frames": frames, "contradicted": list(contradicted)}
-                             for frames, contradicted in self._unidentified],
+            "trial_store": [{"frames": frames, "look": look} for frames, look in self._trial_store],
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
@@ -420,16 +386,14 @@ class Learner:
         self.meta = dict(d["meta"])
         self.in_trial = bool(d["in_trial"])
         self._state = int(d["state"])
-        self._suggested = None if d["suggested"] is None else int(d["suggested"])
-        self._lookalikes = [int(k) for k in d.get("lookalikes", [])]
+        self._look = None if d["look"] is None else int(d["look"])
         self._trial_features = [np.asarray(r) for r in np.asarray(d["trial_features"])]
         self._trial_rewards = [float(v) for v in d["trial_rewards"]]
         self._trial_actions = [int(v) for v in d["trial_actions"]]
         self._trial_states = [int(v) for v in d["trial_states"]]
         self.last_summary = None if d["last_summary"] is None else TrialSummary(**d["last_summary"])
-        self._unidentified = [(np.asarray(e["frames"], dtype=np.float64),
-                               [int(m) for m in e["contradicted"]])
-                              for e in d.get("unidentified", [])]
+        self._trial_store = [(np.asarray(e["frames"], dtype=np.float64).reshape(
+            -1, self.features.dim), int(e["look"])) for e in d["trial_store"]]
 
     def save(self, directory: str | Path) -> Path:
         """Write a checkpoint atomically (write, flush, fsync, rename) into ``directory``.
@@ -440,7 +404,7 @@ class Learner:
         return save_tree(self.state_dict(), Path(directory))
 
     @classmethod
-    def load(cls, directory: str | Path, *, name: str = CURRENT) -> "Learner":
+    def load(cls, directory: str | Path, *, name: str = CURRENT) -> Learner:
         """A learner that behaves exactly as the one saved in ``directory``.
 
         Args:

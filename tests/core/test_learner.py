@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import json
+from dataclasses import asdict
 
 import cv2
 import numpy as np
 import pytest
 
 from lexlcm.config.loader import load_config
+from lexlcm.core.distance import chi_square_to_many
 from lexlcm.core.learner import Learner
 from lexlcm.errors import CheckpointError
 
@@ -120,139 +122,94 @@ def test_a_truncated_checkpoint_is_refused(tmp_path, config):
         Learner.load(tmp_path / "ckpt")
 
 
-def test_lookalikes_are_the_modules_the_first_frame_looks_like(config):
-    learner = Learner(config, seed=0)
-    rng = np.random.default_rng(0)
-    play_trial(learner, "red", rng, round_=True)      # module 0: the red ball
-    play_trial(learner, "yellow", rng, round_=False)  # another object, another module
-    assert learner.behavior.n_modules == 2
-    learner.begin_trial(frame("red", 0.0, round_=True))
-    learner.observe_step(0, 1.4, None, True)
-    summary = learner.end_trial()
-    assert summary.suggested_module == 0 and summary.lookalikes == [0]
-    learner.begin_trial(frame("blue", 0.0, round_=True))  # looks like neither
-    learner.observe_step(0, 1.4, None, True)
-    summary = learner.end_trial()
-    assert summary.suggested_module is None and summary.lookalikes == []
-
-
-@pytest.mark.parametrize("all_frames", [True, False])
-def test_later_lookalikes_are_the_modules_only_later_frames_look_like(config, all_frames):
-    config = dict(config, lookalikes_all_frames=all_frames)
-    learner = Learner(config, seed=0)
-    rng = np.random.default_rng(0)
-    play_trial(learner, "red", rng, round_=True)      # module 0: the red ball
-    play_trial(learner, "yellow", rng, round_=False)  # module 1
-    assert learner.behavior.n_modules == 2
-    learner.begin_trial(frame("blue", 0.0))            # the first frame looks like neither
-    learner.observe_step(1, 0.0, frame("yellow", 40.0), False)  # a later one like module 1
-    learner.observe_step(0, 1.4, None, True)
-    summary = learner.end_trial()
-    assert summary.lookalikes == []
-    assert summary.later_lookalikes == ([1] if all_frames else [])
-
-
-def test_an_unidentified_trial_trains_no_categoriser(config):
-    behavior = dict(config["behavior"], novel_margin=0.5)
-    learner = Learner(dict(config, behavior=behavior), seed=0)
-    learner.begin_trial(frame("red", 0.0))
-    learner.observe_step(0, 0.2, None, True)   # module 0: a 0.2 slide when kicked
-    assert learner.end_trial().module == 0
-    state = learner.behavior.modules[0].visits.sum(axis=1).argmax()
-    updates = learner.behavior_net.state_dict()["n_updates"]
-    # the same shape in the same pose, another colour: it looks like nothing learnt
-    assert learner.begin_trial(frame("blue", 0.0)).state == state
-    assert learner.behavior.suggested_module is None
-    learner.observe_step(0, 0.9, None, True)   # |0.9 - 0.2| = 0.7: reliability 0.3 < 0.5
-    summary = learner.end_trial()
-    assert summary.module == -1 and not summary.created
-    assert summary.reliability == pytest.approx([0.3])
-    assert learner.behavior_net.state_dict()["n_updates"] == updates  # nothing trained
-    assert learner.behavior.modules[0].visits.sum() == 1               # nothing learnt
-
-
-def rolling_module(learner: Learner, state: int, reward: float):
-    """A module that kicked in ``state`` three times for ``reward`` (and lost the object)."""
-    from lexlcm.core.mmrl import LearningModule
-    module = LearningModule(learner.perception.n_states, 3, gamma=0.3)
-    module.add_transitions([state] * 3, [0] * 3, [reward] * 3, [-1] * 3, [True] * 3)
-    module.plan()
-    return module
-
-
-def sliding_learner(config, memory: int) -> Learner:
-    """A learner (novel_margin 0.5) whose module 0 learnt one red object's 0.2 slide."""
-    behavior = dict(config["behavior"], novel_margin=0.5)
-    learner = Learner(dict(config, behavior=behavior, unidentified_memory=memory), seed=0)
-    assert kick_trial(learner, "red", 0.2).module == 0
-    return learner
-
-
-def kick_trial(learner: Learner, colour: str, reward: float, *, end: bool = True):
+def kick_trial(learner: Learner, colour: str, reward: float):
     """One trial of a drawn object: kicked at once for ``reward``, and lost."""
     learner.begin_trial(frame(colour, 0.0))
     learner.observe_step(0, reward, None, True)
-    return learner.end_trial() if end else None
+    return learner.end_trial()
 
 
-def two_more_modules(learner: Learner) -> int:
-    """Module 0 slides (0.2) when kicked in its state; add module 1 (2.0 rolls) and
-    module 2 (1.35) there. Returns the state."""
-    state = int(learner.behavior.modules[0].visits.sum(axis=1).argmax())
-    learner.behavior.modules.append(rolling_module(learner, state, 2.0))
-    learner.behavior.modules.append(rolling_module(learner, state, 1.35))
-    return state
+def test_frames_within_sigma_are_one_look_and_another_colour_a_new_one(config):
+    learner = Learner(config, seed=0)
+    features = {c: learner.perception.perceive(frame(c, 0.0)).features for c in COLOURS}
+    sigma = learner.behavior_net.sigma
+    # the UV histogram sees the colour: one colour at any angle is one point, two
+    # colours lie farther apart than the categoriser's sigma (chi-square, eq. 14)
+    red_turned = learner.perception.perceive(frame("red", 70.0)).features
+    assert chi_square_to_many(features["red"], red_turned[None])[0] <= sigma
+    assert chi_square_to_many(features["red"], features["blue"][None])[0] > sigma
+    looks = []
+    for colour, angle in (("red", 0.0), ("red", 70.0), ("blue", 0.0), ("red", 30.0)):
+        learner.begin_trial(frame(colour, angle))
+        looks.append(learner._look)  # the look passed to begin_trial: None when new
+        learner.observe_step(0, 0.3, None, True)
+        looks.append(learner.end_trial().look)
+    assert looks == [None, 0, 0, 0, None, 1, 0, 0]
 
 
-@pytest.mark.parametrize("memory", [0, 4])
-def test_an_unidentified_trial_rules_out_what_it_contradicted(config, memory):
-    learner = sliding_learner(config, memory)
-    state = two_more_modules(learner)
-    # an object that looks like nothing learnt: 0.8 is 0.6 from the slide (reliability
-    # 0.4), 1.2 from the roll (-0.2, contradicted) and 0.55 from module 2 (0.45): all
-    # below the margin, unidentified
-    assert learner.perception.perceive(frame("blue", 0.0)).state == state
-    first = kick_trial(learner, "blue", 0.8)
-    assert first.module == -1 and first.reliability == pytest.approx([0.4, -0.2, 0.45])
-    # the same object again: 1.8 fits the roll best (0.8), module 2 too (0.55)
-    kick_trial(learner, "blue", 1.8, end=False)
-    saved = learner.state_dict()
-    second = learner.end_trial()
-    assert second.reliability == pytest.approx([-0.6, 0.8, 0.55])
-    if not memory:
-        assert second.module == 1 and second.excluded == []
-        return
-    # the first trial of this look contradicted module 1: the trial goes to module 2
-    assert second.module == 2 and second.excluded == [1]
-    assert learner.behavior.modules[1].visits[state, 0] == 3      # module 1 learnt nothing
-    assert learner._unidentified == []                            # identified: forgotten
-    # a checkpoint taken within the trial remembers the first trial
-    again = Learner(learner.config, seed=0)
-    again.load_state_dict(saved)
-    assert again.end_trial().excluded == [1]
+def test_a_trial_without_the_object_in_view_has_a_look_of_its_own(config):
+    learner = Learner(config, seed=0)
+    assert kick_trial(learner, "red", 0.3).look == 0
+    assert not learner.begin_trial(empty()).found
+    learner.observe_step(0, 0.0, None, True)
+    assert learner.end_trial().look == 1
+    assert kick_trial(learner, "red", 0.3).look == 0
 
 
-def test_what_an_unidentified_trial_ruled_out_holds_only_for_its_look(config):
-    learner = sliding_learner(config, 4)
-    two_more_modules(learner)
-    # unidentified, module 1 contradicted
-    assert kick_trial(learner, "blue", 0.8).module == -1
-    # another look is another object: nothing is ruled out for it
-    summary = kick_trial(learner, "yellow", 1.8)
-    assert summary.module == 1 and summary.excluded == []
-    assert len(learner._unidentified) == 1
-    # the blue object again, a 2.4 roll: module 1 (Q 1.95 since the yellow trial; its
-    # targets 2.0, 2.0, 2.0, 1.8 spread by 0.087, spread_tolerance) 1 - (0.45 - 0.087),
-    # module 2 -0.05, module 0 -1.2: only the ruled-out module explains it, so the
-    # trials disagree and this one decides as usual
-    summary = kick_trial(learner, "blue", 2.4)
-    spread = float(np.std([2.0, 2.0, 2.0, 1.8]))
-    assert summary.reliability == pytest.approx([-1.2, 1.0 - (0.45 - spread), -0.05])
-    assert summary.excluded == [1] and summary.module == 1
+def test_the_paper_learner_gets_the_first_frames_best_category(config):
+    """With ``multi_module_rl`` the behaviour categoriser's outputs for the first frame
+    pick the module the trial starts with (section 2.3.1)."""
+    learner = Learner(dict(config, behavior={"type": "multi_module_rl"}), seed=0)
+    suggested, best = [], []
+    for colour, reward in (("red", 0.2), ("yellow", 2.0), ("red", 0.2), ("yellow", 2.0)):
+        outputs = learner.behavior_net.outputs(learner.perception.perceive(
+            frame(colour, 0.0)).features)
+        best.append(int(np.argmax(outputs)) if len(outputs) else None)
+        suggested.append(kick_trial(learner, colour, reward).suggested_module)
+    # red: module 0; yellow's 2.0 is 1.8 from red's 0.2, beyond DQ_threshold: module 1.
+    # The second trial starts with module 0: the only category, however weak its
+    # output for a yellow object (the paper takes the best category).
+    assert learner.behavior.n_modules == 2
+    assert suggested == best == [None, 0, 0, 1]
 
 
-def test_unidentified_memory_keeps_the_last_trials(config):
-    learner = sliding_learner(config, 2)
-    for _ in range(3):                                  # three unidentified trials
-        assert kick_trial(learner, "blue", 0.8).module == -1   # reliability 0.4 < 0.5
-    assert len(learner._unidentified) == 2
+def test_renumbered_behaviours_carry_their_hebbian_rows(config):
+    from lexlcm.core.mmrl import LearningModule
+
+    learner = Learner(dict(config, behavior={"type": "multi_module_rl"}), seed=0)
+    learner.hebbian.load_state_dict({"weights": [[0.1, 0.2], [0.3, 0.4], [0.5, 0.6]]})
+    # the behaviour learner kept two of its three modules: old 0 is now 1, old 1 was
+    # removed (merged), old 2 is now 0
+    learner.behavior.modules.extend(LearningModule(learner.perception.n_states, 3, gamma=0.3)
+                                    for _ in range(2))
+    learner._renumber_behaviors([1, -1, 0])
+    np.testing.assert_array_equal(learner.hebbian.weights, [[0.5, 0.6], [0.1, 0.2]])
+
+
+@pytest.mark.parametrize("mid_trial", [pytest.param(False, id="between-trials"),
+                                       pytest.param(True, id="mid-trial")])
+def test_a_reloaded_learner_keeps_its_looks_and_frames(tmp_path, config, mid_trial):
+    learner = Learner(config, seed=0)
+    assert [kick_trial(learner, c, r).look for c, r in (("red", 0.3), ("blue", 1.5))] == [0, 1]
+    if mid_trial:
+        learner.begin_trial(frame("blue", 40.0))
+        assert learner._look == 1
+    learner.save(tmp_path / "ckpt")
+    loaded = Learner.load(tmp_path / "ckpt")
+    assert len(loaded._trial_store) == len(learner._trial_store) == 2
+    for (frames, look), (frames_again, look_again) in zip(learner._trial_store,
+                                                          loaded._trial_store):
+        np.testing.assert_array_equal(frames, frames_again)
+        assert look == look_again
+    out = {}
+    for name, copy in (("original", learner), ("loaded", loaded)):
+        if mid_trial:
+            assert copy._look == 1
+            copy.observe_step(0, 1.5, None, True)
+            first = copy.end_trial()
+        else:
+            first = kick_trial(copy, "blue", 1.5)
+        out[name] = [asdict(first), asdict(kick_trial(copy, "red", 0.3)),
+                     asdict(kick_trial(copy, "yellow", 0.6))]
+    assert [s["look"] for s in out["loaded"]] == [1, 0, 2]
+    assert json.dumps(out["loaded"]) == json.dumps(out["original"])

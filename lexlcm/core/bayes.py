@@ -1,0 +1,620 @@
+"""Behaviour identification by posterior-predictive evidence (plugin ``bayesian_modules``).
+
+The modules are the paper's (section 2.3): a predictor, eqs. (2)-(3), and a planner,
+eqs. (4)-(5). Which module a trial belongs to is decided by evidence instead of the
+gate of eqs. (6)-(7) (``docs/behavior_learning.md`` has the rule and a worked example):
+
+* each module's counts give Dirichlet posteriors of a pair's next state and reward
+  bin, backed off to the module's pooled outcome of the action, and of the state its
+  trials start in; eqs. (2)-(3) are their means;
+* the trials of one look (the learner's visual similarity) are pooled; their evidence
+  for a module is the log predictive probability of their outcomes (:func:`log_marginal`),
+  a behaviour not learnt yet being scored from no counts;
+* the prior is a Chinese restaurant process (``alpha``) times
+  ``exp(look_weight * r)``, r the behaviour categoriser's output for the look;
+* a look is assigned once its posterior odds reach ``decision_log_odds``, and after
+  every trial every look is re-assigned until none moves (revisions, merges);
+* an undecided look is acted on by the plan of largest expected information gain.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from lexlcm.core.mmrl import (
+    BehaviorLearner,
+    LearningModule,
+    StepInfo,
+    TrialResult,
+    check_int,
+    check_state,
+    rng_of,
+    transition_arrays,
+    trial_action_value_errors,
+)
+from lexlcm.errors import CheckpointError
+from lexlcm.plugins import Param
+
+__all__ = ["NEW", "BayesianModules", "PosteriorModule", "backed_off", "log_marginal"]
+
+_TIE = 1e-12
+MAX_SWEEPS = 50  # re-assignment sweeps over the looks after a trial, at most
+NEW = -1  # the option "a behaviour not learnt yet"
+
+_lgamma = np.vectorize(math.lgamma, otypes=[float])
+
+
+def _pool(counts: np.ndarray, kappa: float) -> np.ndarray:
+    """``(A, K)``: ``(sum_s N[s,a,k] + kappa / K) / (sum_s n[s,a] + kappa)``."""
+    pooled = counts.sum(axis=0)
+    return (pooled + kappa / counts.shape[2]) / (pooled.sum(axis=1, keepdims=True) + kappa)
+
+
+def backed_off(counts: np.ndarray, kappa: float) -> np.ndarray:
+    """Posterior means ``(S, A, K)`` of ``counts`` ``(S, A, K)``:
+    ``(N[s,a,k] + kappa pool[a,k]) / (n[s,a] + kappa)``, a pair tried seldom or never
+    predicting what the action usually does for this behaviour."""
+    return (counts + kappa * _pool(counts, kappa)[None]) / (
+        counts.sum(axis=2, keepdims=True) + kappa)
+
+
+def _log_dm(beta: np.ndarray, c: np.ndarray) -> float:
+    """Log Dirichlet-multinomial probability of the counts ``c`` (rows) under ``beta``:
+    the product of the sequential predictive probabilities, in any order."""
+    b, n = np.sum(beta, axis=-1), np.sum(c, axis=-1)
+    return float(np.sum(_lgamma(beta + c)) - np.sum(_lgamma(beta))
+                 - np.sum(_lgamma(b + n)) + np.sum(_lgamma(b)))
+
+
+def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float) -> float:
+    """Log predictive probability of the outcome counts ``data`` ``(S, A, K)`` under a
+    module with counts ``prior`` ``(S, A, K)`` (zeros: a behaviour not learnt yet).
+
+    Two levels, each a Dirichlet-multinomial: the data's outcomes of each action pooled
+    over states, under the module's pooled outcomes of the action plus ``kappa / K``
+    (a behaviour not learnt yet pays here, once per action, for learning what the
+    action does); and each pair's outcomes under ``prior[s, a] + kappa pool[a]``, the
+    pool over the module's counts and the data together (how far each pair departs
+    from what the action does).
+    """
+    used = data.sum(axis=2) > 0
+    if not used.any():
+        return 0.0
+    actions = data.sum(axis=(0, 2)) > 0
+    pooled = (prior.sum(axis=0) + kappa / prior.shape[2])[actions]
+    beta = (prior + kappa * _pool(prior + data, kappa)[None])[used]
+    return _log_dm(pooled, data.sum(axis=0)[actions]) + _log_dm(beta, data[used])
+
+
+def _lost(next_counts: np.ndarray) -> np.ndarray:
+    """``(S, A, 2)`` counts of (kept, lost) from next-state counts ``(S, A, S + 1)``."""
+    return np.concatenate([next_counts[:, :, :-1].sum(axis=2, keepdims=True),
+                           next_counts[:, :, -1:]], axis=2)
+
+
+@dataclass
+class _Counts:
+    """Counts of some trials: next state ``(S, A, S+1)``, reward bin ``(S, A, B)``,
+    reward sums ``(S, A)`` and first states ``(S,)``."""
+
+    next: np.ndarray
+    bins: np.ndarray
+    rewards: np.ndarray
+    starts: np.ndarray
+
+    @classmethod
+    def zeros(cls, n_states: int, n_actions: int, n_bins: int) -> _Counts:
+        return cls(np.zeros((n_states, n_actions, n_states + 1)),
+                   np.zeros((n_states, n_actions, n_bins)), np.zeros((n_states, n_actions)),
+                   np.zeros(n_states))
+
+    @classmethod
+    def of(cls, module: PosteriorModule) -> _Counts:
+        return cls(module.transition_counts, module.bin_counts, module.reward_sums,
+                   module.start_counts)
+
+    def _arrays(self) -> tuple[np.ndarray, ...]:
+        return self.next, self.bins, self.rewards, self.starts
+
+    def __add__(self, other: _Counts) -> _Counts:
+        return _Counts(*(a + b for a, b in zip(self._arrays(), other._arrays())))
+
+    def __sub__(self, other: _Counts) -> _Counts:
+        return _Counts(*(a - b for a, b in zip(self._arrays(), other._arrays())))
+
+    def same(self, other: _Counts) -> bool:
+        return all(np.array_equal(a, b) for a, b in zip(self._arrays(), other._arrays()))
+
+
+class PosteriorModule(LearningModule):
+    """A learning module whose eqs. (2)-(3) are posterior means with back-off; it also
+    counts its rewards' bins ``(S, A, B)`` and its trials' first states ``(S,)``."""
+
+    def __init__(self, n_states: int, n_actions: int, n_bins: int, *, gamma: float,
+                 concentration: float, **kw: Any):
+        super().__init__(n_states, n_actions, gamma=gamma, **kw)
+        self.concentration = float(concentration)
+        self.bin_counts = np.zeros((n_states, n_actions, n_bins))
+        self.start_counts = np.zeros(n_states)
+
+    @property
+    def p_hat(self) -> np.ndarray:
+        """Eq. (2): the posterior mean of the next state (:func:`backed_off`)."""
+        return backed_off(self.transition_counts, self.concentration)
+
+    @property
+    def bin_hat(self) -> np.ndarray:
+        """The posterior mean of the reward's bin, ``(S, A, B)``."""
+        return backed_off(self.bin_counts, self.concentration)
+
+    @property
+    def r_hat(self) -> np.ndarray:
+        """Eq. (3): the pair's mean reward backed off to the action's, backed off to 0."""
+        kappa, n = self.concentration, self.visits
+        action_mean = self.reward_sums.sum(axis=0) / (n.sum(axis=0) + kappa)
+        return (self.reward_sums + kappa * action_mean[None]) / (n + kappa)
+
+    def set_counts(self, counts: _Counts) -> None:
+        """Take ``counts`` and re-plan (eq. 4)."""
+        self.transition_counts, self.bin_counts, self.reward_sums, self.start_counts = (
+            a.copy() for a in counts._arrays())
+        self.plan()
+
+
+class BayesianModules(BehaviorLearner):
+    """Modules of section 2.3 identified by posterior-predictive evidence.
+
+    The keys are those of ``params``; ``n_states`` and ``n_actions`` are runtime
+    context, ``seed`` an int or a ``numpy.random.Generator`` (used as is).
+    """
+
+    plugin_name: ClassVar[str] = "bayesian_modules"
+    params: ClassVar[dict[str, Param]] = {
+        "gamma": Param(float, 0.3, "decay factor of eq. (1) and of the identification plan",
+                       low=0.0, high=1.0, low_open=True, high_open=True),
+        "concentration": Param(float, 1.0, "strength of the back-off of a pair's outcome "
+                               "to the module's pooled outcome of the action, and of that "
+                               "to uniform", low=0.0, low_open=True),
+        "alpha": Param(float, 1.0, "Chinese restaurant process concentration: the prior "
+                       "weight of a behaviour not learnt yet against one trial of a module",
+                       low=0.0, low_open=True),
+        "look_weight": Param(float, 2.0, "a module's prior is multiplied by exp(look_weight "
+                             "x the behaviour categoriser's output for the look)", low=0.0),
+        "decision_log_odds": Param(float, 3.0, "log posterior odds over the runner-up that "
+                                   "assign a look to a module, or move it", low=0.0),
+        "reward_bins": Param(list, [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2],
+                             "upper edges of the reward bins of the likelihood", item=float),
+        "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
+                              low_open=True),
+        "vi_max_iterations": Param(int, 1000, "value iteration sweep limit", low=1),
+    }
+
+    def __init__(self, *, gamma: float = 0.3, concentration: float = 1.0, alpha: float = 1.0,
+                 look_weight: float = 2.0, decision_log_odds: float = 3.0,
+                 reward_bins: Sequence[float] = (0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2),
+                 vi_tolerance: float = 1e-10, vi_max_iterations: int = 1000,
+                 n_states: int, n_actions: int, seed: int | np.random.Generator):
+        self.gamma, self.concentration, self.alpha = gamma, concentration, alpha
+        self.look_weight, self.decision_log_odds = look_weight, decision_log_odds
+        self.reward_bins = [float(b) for b in reward_bins]
+        self.vi_tolerance, self.vi_max_iterations = vi_tolerance, vi_max_iterations
+        self.check_params()
+        if not self.reward_bins or any(b <= a for a, b in zip(self.reward_bins,
+                                                               self.reward_bins[1:])):
+            raise ValueError(f"reward_bins must be increasing and not empty, got {reward_bins!r}")
+        self.n_states = check_int("n_states", n_states, 1)
+        self.n_actions = check_int("n_actions", n_actions, 1)
+        self.n_bins = len(self.reward_bins) + 1
+        self.rng = rng_of(seed)
+        self.modules: list[PosteriorModule] = []
+        self._trials: list[tuple[int, np.ndarray, ...]] = []  # (look, s, a, r, s' or -1)
+        self._trial_counts: list[_Counts] = []
+        self._looks: dict[int, list[int]] = {}       # look -> its trials, first seen first
+        self._look_prior: dict[int, np.ndarray] = {}  # look -> outputs when first seen
+        self._module_of: dict[int, int] = {}         # look -> module, decided looks only
+        self._totals_cache: dict[int, _Counts] = {}
+        self.in_trial = False
+        self._clear_trial()
+
+    @property
+    def n_modules(self) -> int:
+        return len(self.modules)
+
+    @property
+    def current_module(self) -> int | None:
+        """The module acted with in the running trial (None: none)."""
+        return self._acting
+
+    def trial_modules(self) -> list[int]:
+        """The module of every stored trial now (-1: its look is undecided)."""
+        return [self._module_of.get(t[0], -1) for t in self._trials]
+
+    def posterior(self, look: int, extra: _Counts | None = None
+                  ) -> tuple[list[int], np.ndarray]:
+        """``(options, unnormalised log posterior)`` of a look given the other looks.
+
+        The options are the modules of other looks, then "a behaviour not learnt
+        yet": the look's own module if it is alone in it, else :data:`NEW`. ``extra``
+        adds the counts of the running trial.
+        """
+        totals = {k: _Counts.of(m) for k, m in enumerate(self.modules)}
+        return self._options(look, extra, self._module_of, totals)
+
+    def _options(self, look: int, extra: _Counts | None, label: dict[int, int],
+                 totals: dict[int, _Counts]) -> tuple[list[int], np.ndarray]:
+        counts = self._look_total(look)
+        own = label.get(look)
+        data = counts if extra is None else counts + extra
+        prior = self._look_prior.get(look, self._prior_now)
+        trials_in: dict[int, int] = {}  # module -> its trials of other looks (the CRP)
+        for g, k in label.items():
+            if g != look:
+                trials_in[k] = trials_in.get(k, 0) + len(self._looks[g])
+        options, scores = [], []
+        for k in sorted(trials_in):
+            module = totals[k] - counts if own == k else totals[k]
+            r = float(prior[k]) if k < len(prior) else 0.0
+            options.append(k)
+            scores.append(math.log(trials_in[k]) + self.look_weight * r
+                          + self._log_evidence(module, data))
+        options.append(own if own is not None and own not in trials_in else NEW)
+        scores.append(math.log(self.alpha) + self._log_evidence(None, data))
+        return options, np.asarray(scores)
+
+    # ------------------------------------------------------------------ trials
+    def begin_trial(self, photometric: Sequence[float] = (), look: int | None = None) -> None:
+        """Start a trial of look ``look`` (None: a look of its own) with the behaviour
+        categoriser's outputs ``photometric`` (eq. 9, one per module) for its first frame."""
+        if self.in_trial:
+            raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
+        prior = np.zeros(self.n_modules)
+        values = np.asarray(photometric, dtype=np.float64).reshape(-1)[:self.n_modules]
+        if not np.all(np.isfinite(values)):
+            raise ValueError(f"photometric outputs must be finite, got {values}")
+        prior[:len(values)] = values
+        self._clear_trial()
+        self._look = min([0, *self._looks]) - 1 if look is None else int(look)
+        self._prior_now = prior
+        self.in_trial = True
+        self._regate()
+
+    def select_action(self, state: int) -> int:
+        """Once the look is decided, the greedy action of its module (eq. 5); while it is
+        undecided, the identification plan's; random while no known module is likely."""
+        self._require_trial("select_action")
+        check_state(state, self.n_states)
+        if self._decided or len(self._candidates) < 2:
+            if self._acting is None:
+                return int(self.rng.integers(self.n_actions))
+            row = self.modules[self._acting].q[state]
+        else:
+            row = self.identification_values(self._candidates, self._weights)[state]
+            if row.max() <= _TIE and self._acting is not None:
+                row = self.modules[self._acting].q[state]  # nothing left to tell apart
+        best = np.flatnonzero(row >= row.max() - _TIE)
+        return int(best[0] if len(best) == 1 else self.rng.choice(best))
+
+    def observe(self, state: int, action: int, reward: float, next_state: int,
+                terminal: bool) -> StepInfo:
+        """Record one transition and update the look's posterior."""
+        self._require_trial("observe")
+        s, a, r, s2, term = transition_arrays(self.n_states, self.n_actions, [state], [action],
+                                              [reward], [next_state], [terminal])
+        self._states.append(int(s[0]))
+        self._actions.append(int(a[0]))
+        self._rewards.append(float(r[0]))
+        self._next_states.append(-1 if term[0] else int(s2[0]))
+        self._regate()
+        errors = trial_action_value_errors(self.modules, self.gamma, *self._running())
+        return StepInfo(action_value_error=errors, reliability=self._probabilities,
+                        module=self._acting)
+
+    def end_trial(self, look: int | None = None) -> TrialResult:
+        """Store the trial under ``look`` (None: the one at the start), re-assign every
+        look, rebuild the modules' counts from the stored trials and re-plan (eq. 4).
+
+        ``module`` is the trial's module or, while its look is undecided, the most
+        probable known one (-1: a behaviour not learnt yet); ``reliability`` is each
+        module's posterior probability for the look.
+        """
+        self._require_trial("end_trial")
+        self.in_trial = False
+        trial = self._running()
+        errors = trial_action_value_errors(self.modules, self.gamma, *trial)
+        if not self._states:
+            self._clear_trial()
+            return TrialResult(module=-1, created=False,
+                               reliability=np.full(self.n_modules, np.nan),
+                               action_value_error=errors, n_transitions=0)
+        look = self._look if look is None else int(look)
+        if look not in self._looks:
+            self._looks[look] = []
+            self._look_prior[look] = self._prior_now
+        before = self.trial_modules()
+        self._looks[look].append(len(self._trials))
+        self._trials.append((look, *trial[:3], np.asarray(self._next_states, dtype=np.int64)))
+        self._trial_counts.append(self._counts_of(*trial))
+        self._totals_cache.pop(look, None)
+        old = self.n_modules
+        renumber, made = self._reassign()
+        after = self.trial_modules()
+        moved = [b if b < 0 or renumber is None else renumber[b] for b in before]
+        options, scores = self.posterior(look)
+        module = after[-1]
+        if module < 0 and options[int(np.argmax(scores))] != NEW:
+            module = options[int(np.argmax(scores))]
+        shown = np.full(self.n_modules, np.nan)  # Fig. 11: errors with Q before the trial
+        for k in range(old):
+            new = k if renumber is None else renumber[k]
+            if new >= 0 and np.isnan(shown[new]):
+                shown[new] = errors[k]
+        for k in made:  # a module made now: its error after learning the trial
+            shown[k] = trial_action_value_errors([self.modules[k]], self.gamma, *trial)[0]
+        self._clear_trial()
+        return TrialResult(module=module, created=module in made,
+                           reliability=self._spread(options, scores), action_value_error=shown,
+                           n_transitions=len(trial[0]), decided=after[-1] >= 0,
+                           revised=renumber is not None or moved != after[:-1],
+                           renumber=renumber)
+
+    # --------------------------------------------------------------- internals
+    def _clear_trial(self) -> None:
+        self._states: list[int] = []
+        self._actions: list[int] = []
+        self._rewards: list[float] = []
+        self._next_states: list[int] = []
+        self._look = -1
+        self._prior_now = np.zeros(self.n_modules)
+        self._acting: int | None = None
+        self._decided = False
+        self._candidates: list[int] = []
+        self._weights = np.zeros(0)
+        self._probabilities = np.zeros(0)
+
+    def _running(self) -> tuple[np.ndarray, ...]:
+        s2 = np.asarray(self._next_states, dtype=np.int64)
+        return (np.asarray(self._states, dtype=np.int64),
+                np.asarray(self._actions, dtype=np.int64),
+                np.asarray(self._rewards, dtype=np.float64), np.where(s2 < 0, 0, s2), s2 < 0)
+
+    def _counts_of(self, s, a, r, s2, terminal) -> _Counts:
+        c = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+        np.add.at(c.next, (s, a, np.where(terminal, self.n_states, s2)), 1.0)
+        np.add.at(c.bins, (s, a, np.searchsorted(self.reward_bins, r, side="right")), 1.0)
+        np.add.at(c.rewards, (s, a), r)
+        if len(s):
+            c.starts[s[0]] += 1.0
+        return c
+
+    def _look_total(self, look: int) -> _Counts:
+        """The counts of a look's stored trials (cached)."""
+        if look not in self._totals_cache:
+            total = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+            for t in self._looks.get(look, []):
+                total = total + self._trial_counts[t]
+            self._totals_cache[look] = total
+        return self._totals_cache[look]
+
+    def _log_evidence(self, module: _Counts | None, data: _Counts) -> float:
+        """Log predictive probability of ``data`` (next states, reward bins, first states)
+        under a module's counts (None: a behaviour not learnt yet)."""
+        if module is None:
+            module = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+        kappa = self.concentration
+        starts = 0.0
+        if data.starts.any():
+            starts = _log_dm(module.starts + kappa / self.n_states, data.starts)
+        return (log_marginal(module.next, data.next, kappa)
+                + log_marginal(module.bins, data.bins, kappa) + starts)
+
+    def _regate(self) -> None:
+        """From the running trial's posterior: the module to act with, whether the look
+        is decided, and the known modules' weights for the identification plan."""
+        extra = self._counts_of(*self._running()) if self._states else None
+        options, scores = self.posterior(self._look, extra)
+        choice = self._decide(options, scores, self._module_of.get(self._look))
+        self._decided = choice is not None
+        known = np.asarray([i for i, m in enumerate(options) if m != NEW], dtype=np.intp)
+        self._candidates = [options[i] for i in known]
+        weights = np.exp(scores[known] - scores[known].max()) if len(known) else np.zeros(0)
+        self._weights = weights / weights.sum() if len(known) else weights
+        self._probabilities = self._spread(options, scores)
+        best = options[int(np.argmax(scores))] if choice is None else choice
+        if best != NEW:
+            self._acting = best
+        elif self._decided or not len(known):
+            self._acting = None  # a behaviour not learnt yet: explore at random
+        else:
+            self._acting = options[int(known[np.argmax(scores[known])])]
+
+    def _decide(self, options: list[int], scores: np.ndarray, current: int | None
+                ) -> int | None:
+        """A look's module from its options' log posteriors: an undecided look
+        (``current`` None) takes the best option once it leads the next by
+        ``decision_log_odds`` (else None: it waits); a look that shares its module keeps
+        it until another option leads it by as much (a split); a look alone in its module
+        joins another as soon as that explains it better (a merge)."""
+        order = np.argsort(-scores, kind="stable")
+        best = options[int(order[0])]
+        if current is None:
+            lead = np.inf if len(scores) == 1 else scores[order[0]] - scores[order[1]]
+            return best if lead >= self.decision_log_odds else None
+        if current == options[-1] and current != NEW:
+            return best
+        lead = scores[order[0]] - scores[options.index(current)]
+        return best if lead >= self.decision_log_odds else current
+
+    def _spread(self, options: list[int], scores: np.ndarray) -> np.ndarray:
+        """``(M,)`` posterior probabilities of the modules among ``options`` (nan: not one)."""
+        p = np.exp(scores - scores.max())
+        out = np.full(self.n_modules, np.nan)
+        for m, v in zip(options, p / p.sum()):
+            if m != NEW:
+                out[m] = v
+        return out
+
+    def _reassign(self) -> tuple[list[int] | None, list[int]]:
+        """Re-assign every look given the others until none moves; rebuild the modules.
+
+        Returns the old-to-new module index map when modules were removed or renumbered
+        (-1: removed; None when none was) and the indices of the modules made.
+        """
+        label = dict(self._module_of)
+        old = self.n_modules
+        totals = {k: _Counts.of(m) for k, m in enumerate(self.modules)}
+        newest = self._trials[-1][0]
+        if newest in label:  # the newest trial's look's module has not counted it yet
+            totals[label[newest]] = totals[label[newest]] + self._trial_counts[-1]
+        fresh = old
+        for _ in range(MAX_SWEEPS):
+            moved = False
+            for look in self._looks:
+                options, scores = self._options(look, None, label, totals)
+                target = self._decide(options, scores, label.get(look))
+                if target == NEW:
+                    target, fresh = fresh, fresh + 1
+                current = label.get(look)
+                if target == current:
+                    continue
+                moved = True
+                counts = self._look_total(look)
+                if current is not None:
+                    totals[current] = totals[current] - counts
+                    del label[look]
+                if target is not None:
+                    label[look] = target
+                    totals[target] = totals.get(target, _Counts.zeros(
+                        self.n_states, self.n_actions, self.n_bins)) + counts
+            if not moved:
+                break
+        # a final module keeps the old index it shares the most trials with
+        shared: dict[tuple[int, int], int] = {}
+        for look, k in label.items():
+            if look in self._module_of:
+                key = (k, self._module_of[look])
+                shared[key] = shared.get(key, 0) + len(self._looks[look])
+        heir: dict[int, int] = {}
+        for (k, old_index), _ in sorted(shared.items(), key=lambda kv: (-kv[1], kv[0][1])):
+            if k not in heir and old_index not in heir.values():
+                heir[k] = old_index
+        used = sorted(set(label.values()), key=lambda k: (k not in heir, heir.get(k, 0), k))
+        self._install(label, totals, used, [heir.get(k) for k in used])
+        label_of_old = {old_index: k for k, old_index in heir.items()}
+        renumber = [used.index(label_of_old[i]) if i in label_of_old else -1
+                    for i in range(old)]
+        made = [i for i, k in enumerate(used) if k not in heir]
+        return (None if renumber == list(range(old)) else renumber), made
+
+    def _install(self, label: dict[int, int], totals: dict[int, _Counts], used: list[int],
+                 reuse: list[int | None]) -> None:
+        """Modules ``used`` (labels, in their new order) with their ``totals``, reusing
+        the old module ``reuse[i]`` where given; looks relabelled to the new indices."""
+        self._module_of = {g: used.index(k) for g, k in label.items()}
+        self.modules = [self.modules[r] if r is not None else PosteriorModule(
+            self.n_states, self.n_actions, self.n_bins, gamma=self.gamma,
+            concentration=self.concentration, tolerance=self.vi_tolerance,
+            max_iterations=self.vi_max_iterations) for r in reuse]
+        for k, r, module in zip(used, reuse, self.modules):
+            if r is None or not totals[k].same(_Counts.of(module)):
+                module.set_counts(totals[k])
+
+    def identification_values(self, candidates: Sequence[int], weights: np.ndarray
+                              ) -> np.ndarray:
+        """``(S, A)`` values of the plan that tells ``candidates`` apart.
+
+        A pair's immediate value is the expected information gain about which candidate
+        (posterior ``weights``) the object is from its outcome (lost or not, and the
+        reward's bin; each module's posterior predictive): the mixture's entropy less the
+        modules' mean entropy. Moves follow the mixture's eq. (2), losing the object ends
+        the plan, and ``Q_id = gain + gamma sum_s' P(s'|s, a) max_a' Q_id(s', a')``.
+        """
+        mods = [self.modules[m] for m in candidates]
+        w = np.asarray(weights, dtype=np.float64)
+        joint = np.stack([backed_off(_lost(m.transition_counts), self.concentration)
+                          [:, :, :, None] * m.bin_hat[:, :, None, :] for m in mods])
+        mixture = np.tensordot(w, joint, axes=1)
+
+        def entropy(p: np.ndarray) -> np.ndarray:
+            return -(p * np.log(np.where(p > 0, p, 1.0))).sum(axis=(-2, -1))
+
+        gain = np.maximum(entropy(mixture) - np.tensordot(w, entropy(joint), axes=1), 0.0)
+        p_next = sum(wm * m.p_hat for wm, m in zip(w, mods))[:, :, :self.n_states]
+        values = gain
+        for _ in range(self.vi_max_iterations):
+            new = gain + self.gamma * p_next @ values.max(axis=1)
+            done = float(np.abs(new - values).max()) <= self.vi_tolerance
+            values = new
+            if done:
+                break
+        return values
+
+    # -------------------------------------------------------------- checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        """The stored trials, the looks' priors and modules, the running trial, the RNG."""
+        looks = list(self._looks)
+
+        def column(i: int, dtype: type) -> np.ndarray:
+            return np.concatenate([np.asarray(t[i], dtype=dtype) for t in self._trials]
+                                  or [np.zeros(0, dtype=dtype)])
+
+        return {
+            "n_states": self.n_states, "n_actions": self.n_actions, "n_modules": self.n_modules,
+            "trial_looks": np.asarray([t[0] for t in self._trials], dtype=np.int64),
+            "trial_lengths": np.asarray([len(t[1]) for t in self._trials], dtype=np.int64),
+            "states": column(1, np.int64), "actions": column(2, np.int64),
+            "rewards": column(3, np.float64), "next_states": column(4, np.int64),
+            "looks": looks, "look_priors": [self._look_prior[g] for g in looks],
+            "look_modules": [self._module_of.get(g, -1) for g in looks],
+            "in_trial": self.in_trial, "running_look": self._look,
+            "running_prior": self._prior_now,
+            "running": [list(self._states), list(self._actions), list(self._rewards),
+                        list(self._next_states)],
+            "rng_state": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, d: dict[str, Any]) -> None:
+        if int(d["n_states"]) != self.n_states or int(d["n_actions"]) != self.n_actions:
+            raise CheckpointError(f"checkpoint is for {d['n_states']} states x "
+                                  f"{d['n_actions']} actions, learner has "
+                                  f"{self.n_states} x {self.n_actions}")
+        ends = np.cumsum([0, *(int(v) for v in np.asarray(d["trial_lengths"]))])
+        arrays = [np.asarray(d[k]) for k in ("states", "actions", "rewards", "next_states")]
+        looks = [int(g) for g in d["looks"]]
+        self._looks, self._trials, self._trial_counts = {g: [] for g in looks}, [], []
+        self._totals_cache = {}
+        for t, look in enumerate(int(v) for v in np.asarray(d["trial_looks"])):
+            s, a, r, s2 = (x[ends[t]:ends[t + 1]] for x in arrays)
+            transition_arrays(self.n_states, self.n_actions, s, a, r, s2, s2 < 0)
+            if look not in self._looks:
+                raise CheckpointError(f"checkpoint trial {t} has look {look}, not in its looks")
+            self._looks[look].append(t)
+            self._trials.append((look, s, a, r, s2))
+            self._trial_counts.append(self._counts_of(s, a, r, np.where(s2 < 0, 0, s2), s2 < 0))
+        self._look_prior = {g: np.asarray(p, dtype=np.float64)
+                            for g, p in zip(looks, d["look_priors"])}
+        label = {g: int(k) for g, k in zip(looks, d["look_modules"]) if int(k) >= 0}
+        n = int(d["n_modules"])
+        if sorted(set(label.values())) != list(range(n)):
+            raise CheckpointError(f"checkpoint assigns looks to modules "
+                                  f"{sorted(set(label.values()))}, expected 0..{n - 1}")
+        totals = {k: sum((self._look_total(g) for g, m in label.items() if m == k),
+                         _Counts.zeros(self.n_states, self.n_actions, self.n_bins))
+                  for k in range(n)}
+        self.modules = []
+        self._install(label, totals, list(range(n)), [None] * n)
+        self.in_trial = bool(d["in_trial"])
+        self._look = int(d["running_look"])
+        self._prior_now = np.asarray(d["running_prior"], dtype=np.float64)
+        states, actions, rewards, next_states = d["running"]
+        self._states = [int(v) for v in states]
+        self._actions = [int(v) for v in actions]
+        self._rewards = [float(v) for v in rewards]
+        self._next_states = [int(v) for v in next_states]
+        self.rng.bit_generator.state = d["rng_state"]
+        if self.in_trial:
+            self._regate()

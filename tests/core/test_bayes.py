@@ -1,0 +1,359 @@
+"""Tests of the posterior-predictive behaviour identification (``bayesian_modules``).
+
+The numbers are worked out by hand (see docs/behavior_learning.md, "A worked example")
+or by the sequential predictive probabilities written out here, independently of the
+closed form in lexlcm/core/bayes.py.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from lexlcm import plugins
+from lexlcm.core.bayes import NEW, BayesianModules, backed_off, log_marginal
+
+KICK = 0
+SLIDE, ROLL = 0.1, 2.0
+
+
+def make(**params) -> BayesianModules:
+    params = {"reward_bins": [1.0], "concentration": 1.0, "alpha": 1.0,
+              "look_weight": 2.0, "decision_log_odds": 3.0, **params}
+    return BayesianModules(n_states=3, n_actions=1, seed=0, **params)
+
+
+def trial(learner: BayesianModules, look: int, kicks: list[tuple[int, float]],
+          photometric=()):
+    """One trial of ``look``: kicks as (state, reward); the object stays in its state."""
+    learner.begin_trial(photometric, look)
+    for s, r in kicks:
+        learner.observe(s, KICK, r, s, False)
+    return learner.end_trial(look)
+
+
+def sequential_log_prob(outcomes: list[int], prior_counts: np.ndarray, base: np.ndarray,
+                        kappa: float) -> float:
+    """log prod_i P(o_i | prior + o_<i) for one pair, with a fixed base measure."""
+    counts = prior_counts.astype(float).copy()
+    total = 0.0
+    for o in outcomes:
+        total += math.log((counts[o] + kappa * base[o]) / (counts.sum() + kappa))
+        counts[o] += 1
+    return total
+
+
+# ------------------------------------------------------------------ the likelihood
+
+def test_worked_example_likelihood_ratios_of_a_slide_and_a_roll():
+    """docs/behavior_learning.md: module A saw 5 rolls and 1 slide in a state, module B
+    10 slides. kappa = 1, two bins (slide, roll); one state, one action.
+
+    Posterior means (eqs. 2-3 with back-off): A: pool = ([1, 5] + 1/2) / 7, P(slide) =
+    (1 + 1.5/7) / 7 = 8.5/49; B: pool = ([10, 0] + 1/2) / 11, P(roll) = 0.5/121.
+
+    Evidence of one slide. A: action level 1.5/7 = 0.2143; pair level, pool over
+    A and the slide ([2, 5] + 1/2) / 8 = [0.3125, 0.6875], (1 + 0.3125) / 7 = 0.1875;
+    together 0.04018. B: 10.5/11 = 0.95455 and (10 + 11.5/12) / 11 = 0.99621; together
+    0.95093. A slide favours B 23.67 : 1.
+    Evidence of one roll. A: 5.5/7 = 0.78571 and (5 + 6.5/8) / 7 = 0.83036: 0.65242.
+    B: 0.5/11 = 0.04545 and (0 + 1.5/12) / 11 = 0.01136: 0.00051653. A roll favours A
+    1263 : 1.
+    """
+    a = np.zeros((1, 1, 2))
+    a[0, 0] = [1, 5]
+    b = np.zeros((1, 1, 2))
+    b[0, 0] = [10, 0]
+    pa, pb = backed_off(a, 1.0)[0, 0], backed_off(b, 1.0)[0, 0]
+    np.testing.assert_allclose(pa, [8.5 / 49, 40.5 / 49])
+    np.testing.assert_allclose(pb, [120.5 / 121, 0.5 / 121])
+    slide = np.zeros((1, 1, 2))
+    slide[0, 0, 0] = 1
+    roll = np.zeros((1, 1, 2))
+    roll[0, 0, 1] = 1
+    assert math.exp(log_marginal(a, slide, 1.0)) == pytest.approx(1.5 / 7 * 1.3125 / 7)
+    assert math.exp(log_marginal(b, slide, 1.0)) == pytest.approx(10.5 / 11 * (10 + 11.5 / 12) / 11)
+    assert math.exp(log_marginal(b, slide, 1.0) - log_marginal(a, slide, 1.0)) \
+        == pytest.approx(23.67, abs=0.01)
+    assert math.exp(log_marginal(a, roll, 1.0) - log_marginal(b, roll, 1.0)) \
+        == pytest.approx(1263.1, abs=0.1)
+
+
+def test_log_marginal_is_the_product_of_sequential_predictives_in_any_order():
+    """Action level: outcomes pooled over states from (sum_s prior + 1/K); pair level:
+    each pair from prior[s, a] with the pool of prior and data together."""
+    rng = np.random.default_rng(3)
+    prior = rng.integers(0, 4, size=(2, 2, 3)).astype(float)
+    outcomes = {(0, 1): [2, 0, 2, 2], (1, 0): [1], (1, 1): [0, 0]}
+    data = np.zeros((2, 2, 3))
+    for (s, a), os in outcomes.items():
+        for o in os:
+            data[s, a, o] += 1
+    both = (prior + data).sum(axis=0)
+    pool = (both + 1.0 / 3) / (both.sum(axis=1, keepdims=True) + 1.0)
+    uniform = np.full(3, 1.0 / 3)
+    for order in (lambda v: v, lambda v: list(reversed(v))):
+        pairs = sum(sequential_log_prob(order(os), prior[s, a], pool[a], 1.0)
+                    for (s, a), os in outcomes.items())
+        per_action = {a: [o for (s, b), os in outcomes.items() if b == a for o in order(os)]
+                      for a in (0, 1)}
+        actions = sum(sequential_log_prob(os, prior.sum(axis=0)[a], uniform, 1.0)
+                      for a, os in per_action.items())
+        assert log_marginal(prior, data, 1.0) == pytest.approx(pairs + actions)
+
+
+def test_a_module_with_few_samples_gives_weak_evidence_either_way():
+    """One slide seen against ten: the same surprise (a roll) costs the young module
+    far less than the mature one.
+
+    young [1, 0]: action 0.5/2, pair pool ([1, 1] + 1/2) / 3 = 1/2: 0.5/2 -> 0.0625;
+    mature [10, 0]: action 0.5/11, pair pool ([10, 1] + 1/2) / 12: 0.125/11.
+    """
+    young, mature = np.zeros((1, 1, 2)), np.zeros((1, 1, 2))
+    young[0, 0] = [1, 0]
+    mature[0, 0] = [10, 0]
+    roll = np.zeros((1, 1, 2))
+    roll[0, 0, 1] = 1
+    assert math.exp(log_marginal(young, roll, 1.0)) == pytest.approx(0.0625)
+    assert math.exp(log_marginal(mature, roll, 1.0)) == pytest.approx(0.5 / 11 * 0.125 / 11)
+
+
+def test_a_new_behaviour_is_scored_by_the_prior_predictive():
+    """No counts, two slides: action level from [1/2, 1/2]: 0.5 * 1.5/2 = 0.375; pair
+    level with the pool of the data ([2, 0] + 1/2) / 3 = [5/6, 1/6]: 5/6 * (11/6)/2."""
+    data = np.zeros((1, 1, 2))
+    data[0, 0] = [2, 0]
+    assert math.exp(log_marginal(np.zeros((1, 1, 2)), data, 1.0)) \
+        == pytest.approx(0.375 * (5 / 6) * (11 / 6) / 2)
+
+
+# ------------------------------------------------------------------ the prior
+
+def test_crp_prior_and_look_weight_in_the_posterior():
+    """Two looks of one module against a new behaviour: log 2 vs log alpha, plus
+    look_weight x the categoriser's response, plus the evidence."""
+    learner = make(alpha=0.5, look_weight=2.0)
+    trial(learner, 0, [(0, SLIDE)] * 4)
+    trial(learner, 1, [(0, SLIDE)] * 4)
+    assert learner.trial_modules() == [0, 0]
+    learner.begin_trial([0.25], 7)  # a look not stored yet, response 0.25 to module 0
+    options, scores = learner.posterior(7)
+    assert options == [0, NEW]
+    assert scores[0] == pytest.approx(math.log(2) + 2.0 * 0.25)
+    assert scores[1] == pytest.approx(math.log(0.5))
+
+
+def test_first_trial_makes_the_first_module():
+    learner = make()
+    result = trial(learner, 0, [(0, ROLL)])
+    assert (result.module, result.created, result.decided) == (0, True, True)
+    assert learner.n_modules == 1
+    np.testing.assert_allclose(result.reliability, [1.0])
+
+
+def test_a_contradicting_object_makes_a_second_module_and_a_familiar_one_does_not():
+    learner = make()
+    for _ in range(3):
+        trial(learner, 0, [(0, ROLL)] * 3)
+    assert learner.n_modules == 1
+    result = trial(learner, 1, [(0, SLIDE)] * 3)      # slides where rolls were seen
+    assert result.created and learner.n_modules == 2
+    result = trial(learner, 2, [(0, ROLL)] * 3)       # another look that rolls there
+    assert (result.module, result.created) == (0, False)
+
+
+# ------------------------------------------------------------------ pooling
+
+def test_the_evidence_of_trials_of_one_look_is_pooled():
+    """Module 0 rolled 9 times in state 0 (3 trials). A look slid twice in state 1 in two
+    trials: its evidence for module 0 is that of both trials together, by hand:
+
+    next state (K = 4): action level from [9, 0, 0, 0] + 1/4: 0.25/10, then 1.25/11;
+      pair level, pool ([9, 2, 0, 0] + 1/4) / 12, pair (1, kick) never tried: 2.25/12,
+      then (1 + 2.25/12) / 2;
+    reward bin: action level from [0, 9] + 1/2: 0.5/10, then 1.5/11; pair level, pool
+      ([2, 9] + 1/2) / 12: 2.5/12, then (1 + 2.5/12) / 2;
+    first states: ([3, 0, 0] + 1/3): (1/3) / 4, then (4/3) / 5;
+    the prior: log 3 (module 0's trials), no categoriser response.
+    """
+    learner = make()
+    for _ in range(3):
+        trial(learner, 0, [(0, ROLL)] * 3)
+    trial(learner, 2, [(1, SLIDE)])
+    trial(learner, 2, [(1, SLIDE)])
+    options, scores = learner.posterior(2)
+    assert options[0] == 0 and 2 not in [g for g, m in learner._module_of.items() if m == 0]
+    by_hand = math.log(0.025 * (1.25 / 11)           # next state, action level
+                       * (2.25 / 12) * (1 + 2.25 / 12) / 2  # next state, pair level
+                       * (0.5 / 10) * (1.5 / 11)          # reward bin, action level
+                       * (2.5 / 12) * (1 + 2.5 / 12) / 2  # reward bin, pair level
+                       * (1 / 3) / 4 * (4 / 3) / 5)       # first states
+    assert scores[0] == pytest.approx(math.log(3) + by_hand)  # 3 trials, no response
+
+
+# ------------------------------------------------------------------ revision and merge
+
+def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
+    """A look that looks like B and slides where B and C both slide is first given to
+    B (the photometric prior); its next trial rolls where only C rolls, and both its
+    trials move to C: B's counts are rebuilt without them, the caller is told."""
+    learner = make(look_weight=4.0)
+    for _ in range(4):  # B: slides in states 0 and 1
+        trial(learner, 0, [(0, SLIDE), (0, SLIDE), (1, SLIDE), (1, SLIDE)])
+    for _ in range(4):  # C: rolls in state 2, slides in state 1
+        trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
+    b, c = learner.trial_modules()[0], learner.trial_modules()[-1]
+    assert b != c and learner.n_modules == 2
+    counts_b = learner.modules[b].transition_counts.copy()
+    first = trial(learner, 2, [(1, SLIDE)] * 3, photometric=np.eye(2)[b])
+    assert first.module == b and first.decided
+    assert learner.modules[b].transition_counts[1, KICK].sum() \
+        == counts_b[1, KICK].sum() + 3
+    second = trial(learner, 2, [(2, ROLL), (2, ROLL)])
+    assert second.module == c and second.revised
+    assert learner.trial_modules()[-2:] == [c, c]
+    np.testing.assert_array_equal(learner.modules[b].transition_counts, counts_b)
+
+
+def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_the_rest():
+    """C rolls in state 2 and slides in state 1 and 0. A new look's first trial rolls in
+    state 0, where C slid ten times: a module is made for it. Its later trials are C's
+    behaviour; the look moves to C and the module made for it is removed."""
+    learner = make()
+    for _ in range(5):
+        trial(learner, 0, [(2, ROLL), (1, SLIDE), (0, SLIDE), (0, SLIDE)])
+    first = trial(learner, 1, [(0, ROLL)])
+    assert first.created and learner.n_modules == 2
+    result = None
+    for _ in range(6):
+        result = trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
+        if learner.n_modules == 1:
+            break
+    assert learner.n_modules == 1
+    assert result.renumber == [0, -1]
+    assert learner.trial_modules() == [0] * len(learner.trial_modules())
+
+
+def test_an_undecided_look_waits_and_teaches_no_module():
+    """Two modules that predict the look's one transition equally: it waits."""
+    learner = make()
+    for _ in range(3):
+        trial(learner, 0, [(0, ROLL), (1, SLIDE)])
+    for _ in range(3):
+        trial(learner, 1, [(0, SLIDE), (1, SLIDE)])
+    before = [m.transition_counts.copy() for m in learner.modules]
+    result = trial(learner, 2, [(1, SLIDE)])
+    assert not result.decided
+    assert learner.trial_modules()[-1] == -1
+    for m, counts in zip(learner.modules, before):
+        np.testing.assert_array_equal(m.transition_counts, counts)
+
+
+# ------------------------------------------------------------------ acting
+
+def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
+    """States: 0 where both modules slide, 1 where A rolls the object out of view and B
+    slides it; circling (action 1) leads from 0 to 1. A new look, undecided between
+    them, circles from 0 and kicks in 1."""
+    learner = BayesianModules(n_states=2, n_actions=2, seed=0, reward_bins=[1.0])
+    for _ in range(4):
+        learner.begin_trial((), 0)
+        learner.observe(0, KICK, SLIDE, 0, False)
+        learner.observe(0, 1, 0.0, 1, False)
+        learner.observe(1, KICK, ROLL, -1, True)
+        learner.end_trial(0)
+    for _ in range(4):
+        learner.begin_trial((), 1)
+        learner.observe(0, KICK, SLIDE, 0, False)
+        learner.observe(0, 1, 0.0, 1, False)
+        for _ in range(3):
+            learner.observe(1, KICK, SLIDE, 1, False)
+        learner.end_trial(1)
+    assert learner.n_modules == 2
+    learner.begin_trial((), 5)
+    assert len(learner._candidates) == 2 and not learner._decided
+    values = learner.identification_values(learner._candidates, learner._weights)
+    assert values[1, KICK] > values[1, 1] and values[0, 1] > values[0, KICK]
+    assert learner.select_action(0) == 1
+    assert learner.select_action(1) == KICK
+
+
+# ------------------------------------------------------------------ plumbing
+
+def test_built_by_type_with_documented_defaults_and_bad_params_name_the_key():
+    learner = plugins.build("behavior", {"type": "bayesian_modules"}, key_path="learner.behavior",
+                            n_states=8, n_actions=3, seed=0)
+    assert isinstance(learner, BayesianModules)
+    assert (learner.gamma, learner.concentration, learner.alpha) == (0.3, 1.0, 1.0)
+    with pytest.raises(Exception, match="learner.behavior.alpha"):
+        plugins.build("behavior", {"type": "bayesian_modules", "alpha": 0},
+                      key_path="learner.behavior", n_states=8, n_actions=3, seed=0)
+    with pytest.raises(ValueError, match="reward_bins"):
+        BayesianModules(n_states=2, n_actions=1, seed=0, reward_bins=[1.0, 0.5])
+
+
+def round_trip(state):
+    """Through JSON and numpy arrays, as a checkpoint would."""
+    def conv(v):
+        if isinstance(v, np.ndarray):
+            return np.asarray(v.tolist(), dtype=v.dtype)
+        if isinstance(v, dict):
+            return {k: conv(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [conv(x) for x in v]
+        return v
+    for key, value in state.items():
+        if not isinstance(value, np.ndarray):
+            json.dumps(value, default=lambda o: o.tolist())
+    return conv(state)
+
+
+@pytest.mark.parametrize("mid_trial", [False, True])
+def test_state_dict_round_trip_continues_identically(mid_trial):
+    def drive(learner, rng, n):
+        out = []
+        for t in range(n):
+            look = int(rng.integers(3))
+            learner.begin_trial((), look)
+            for _ in range(4):
+                s = int(rng.integers(3))
+                a = learner.select_action(s)
+                learner.observe(s, a, float(rng.choice([SLIDE, ROLL])), s, False)
+                out.append(a)
+            out.append(learner.end_trial(look).module)
+        return out
+
+    a = make()
+    rng = np.random.default_rng(1)
+    drive(a, rng, 6)
+    if mid_trial:
+        a.begin_trial((), 1)
+        a.observe(0, KICK, ROLL, 0, False)
+    b = make()
+    b.load_state_dict(round_trip(a.state_dict()))
+    if mid_trial:
+        assert a.select_action(1) == b.select_action(1)
+        a.end_trial(1)
+        b.end_trial(1)
+    rng_a = np.random.default_rng(2)
+    rng_b = np.random.default_rng(2)
+    assert drive(a, rng_a, 8) == drive(b, rng_b, 8)
+    assert a.trial_modules() == b.trial_modules()
+
+
+# ------------------------------------------------------------------ the four-object world
+
+@pytest.mark.parametrize("noise, seed", [(0.15, s) for s in range(20)]
+                         + [(0.25, s) for s in range(10)])
+def test_four_objects_give_four_modules_one_per_object(synthetic, monkeypatch, noise, seed):
+    """Section 3.3's schedule in the synthetic world of tests/helpers/synthetic.py, at
+    its distance noise (15 % of the mean) and at 25 %."""
+    monkeypatch.setattr(synthetic, "NOISE", noise)
+    learner, used, results = synthetic.run_schedule(seed, behavior="bayesian_modules")
+    synthetic.assert_one_module_per_object(learner, used)
+    name, last = results[-1]
+    assert len(last.reliability) == len(last.action_value_error) == learner.n_modules
+    assert last.reliability[last.module] == pytest.approx(np.nanmax(last.reliability))
