@@ -345,9 +345,8 @@ class BayesianModules(BehaviorLearner):
         after = self.trial_modules()
         moved = [b if b < 0 or renumber is None else renumber[b] for b in before]
         options, scores = self.posterior(look)
-        module = after[-1]
-        if module < 0 and options[int(np.argmax(scores))] != NEW:
-            module = options[int(np.argmax(scores))]
+        likeliest = options[int(np.argmax(scores))]
+        module = after[-1] if after[-1] >= 0 or likeliest == NEW else likeliest
         shown = np.full(self.n_modules, np.nan)  # Fig. 11: errors with Q before the trial
         for k in range(old):
             new = k if renumber is None else renumber[k]
@@ -475,10 +474,10 @@ class BayesianModules(BehaviorLearner):
             moved = False
             for look in self._looks:
                 options, scores = self._options(look, None, label, totals)
-                target = self._decide(options, scores, label.get(look))
-                if target == NEW:
-                    target, fresh = fresh, fresh + 1
                 current = label.get(look)
+                decision = self._decide(options, scores, current)
+                target = fresh if decision == NEW else decision
+                fresh += decision == NEW
                 if target == current:
                     continue
                 moved = True

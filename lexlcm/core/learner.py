@@ -33,9 +33,10 @@ behaviour learner that revises earlier assignments (``bayesian_modules``) gets t
 categoriser rebuilt from every stored frame under its trial's module now.
 
 Looks: the learner tells the behaviour learner which trials look alike. A trial
-has the look of the earlier trials that one of its frames lies within the
-behaviour categoriser's unit width ``sigma`` of (chi-square, eq. 14: views of
-one object lie closer than that, different objects farther), else a look of its own.
+has the look of the stored trial with a frame nearest to one of its frames, if that
+chi-square distance (eq. 14) is at most ``same_look`` (views of one object lie closer
+than that, different objects farther: docs/behavior_learning.md), else a look of its
+own.
 When the Hebbian network (D) learns: with ``learn_on: label`` (default) when
 the caregiver gives a word, between the label just taught and the behaviour
 that the behaviour categoriser selects for the same frame; with ``learn_on:
