@@ -140,10 +140,10 @@ DRIVER_PARAMS: dict[str, Param] = {
                          low=1, high=1000),
     "settle_frames": Param(int, 10, "object at rest = centroid still for this many frames",
                            low=1, high=1000),
-    "settle_px": Param(float, 1.5, "centroid motion per frame below which it counts as still",
-                       low=0.0, high=100.0),
-    "settle_max_s": Param(float, 8.0, "longest wait for a kicked object to stop",
-                          low=0.0, high=120.0),
+    "settle_px": Param(float, 1.5, "still = the centroid stays within this many pixels of one "
+                       "place", low=0.0, high=100.0),
+    "settle_max_s": Param(float, 8.0, "longest wait for a kicked object to stop, on the "
+                          "camera's clock", low=0.0, high=120.0),
     "start_wait_s": Param(float, 5.0, "START_TRIAL waits this long for the object to be in view",
                           low=0.0, high=600.0),
 }

@@ -130,7 +130,7 @@ class Firmware:
         self._buffer = b""
         self._last_line: bytes | None = None     # the last command, for duplicate detection
         self._last_replies: list[bytes] = []     # what was sent for it so far
-        self._motion: tuple[int, float, str] | None = None  # (seq, end time, outcome at end)
+        self._motion: tuple[int, float] | None = None       # (seq, start time) of the running one
         self._last_motion: tuple[int, str] = (0, DONE)       # (seq, outcome) for H
         self._last_rx = clock()
         self._drop = 0
@@ -198,8 +198,33 @@ class Firmware:
         with self._lock:
             if self._motion is None:
                 return None
-            due = min(self._motion[1], self._last_rx + 2 * self.watchdog_s)
+            started = self._motion[1]
+            end = self._motion_seconds_left(self.clock() - started)
+            due = min(started + self.motion_cap_s, self._last_rx + 2 * self.watchdog_s)
+            if end is not None:
+                due = min(due, self.clock() + end)
             return max(0.0, due - self.clock())
+
+    # ------------------------------------------------------------------ the motors
+    # What a motion does to the robot. This firmware only times it (``motion_s``);
+    # a subclass can drive a simulated robot instead (hardware_driver.hil).
+
+    def _start_motors(self, verb: str, args: tuple[int, ...]) -> None:
+        """A motion command was accepted: start the wheels or the arms."""
+
+    def _stop_motors(self) -> None:
+        """A motion is cut short (S, E, the watchdog, the time cap): stop everything now."""
+
+    def _motion_finished(self, elapsed_s: float) -> bool:
+        """The running motion has ended by itself, ``elapsed_s`` after it started.
+
+        A timed motion longer than the cap never ends by itself: the cap cuts it.
+        """
+        return self.motion_s <= self.motion_cap_s and elapsed_s >= self.motion_s
+
+    def _motion_seconds_left(self, elapsed_s: float) -> float | None:
+        """How long the running motion has still to go (None: not known in advance)."""
+        return max(0.0, self.motion_s - elapsed_s)
 
     def _send(self, line: bytes, *, remember: bool = False) -> bytes:
         if remember:
@@ -223,6 +248,7 @@ class Firmware:
             return []
         seq = self._motion[0]
         self._motion = None
+        self._stop_motors()
         now = self.clock()
         self.stops.append(WheelStop(now, seq, reason, now - self._last_rx))
         self._last_motion = (seq, reason)
@@ -287,10 +313,8 @@ class Firmware:
             return [self._send(encode_line(ERR, line.seq, "DISARMED"))]
         self._last_line, self._last_replies = raw, []
         self.executed.append(Executed(line.verb, line.seq, values))
-        if self.motion_s > self.motion_cap_s:
-            self._motion = (line.seq, self.clock() + self.motion_cap_s, "TIMECAP")
-        else:
-            self._motion = (line.seq, self.clock() + self.motion_s, DONE)
+        self._motion = (line.seq, self.clock())
+        self._start_motors(line.verb, values)
         return [self._send(encode_line(OK, line.seq), remember=True)]
 
     def _tick(self) -> list[bytes]:
@@ -300,11 +324,9 @@ class Firmware:
         if now - self._last_rx > 2 * self.watchdog_s:
             self.kicker_armed = False
             return self._cut("WATCHDOG")
-        seq, end, outcome = self._motion
-        if now < end:
-            return []
-        if outcome != DONE:
-            return self._cut(outcome)
+        seq, started = self._motion
+        if not self._motion_finished(now - started):
+            return self._cut("TIMECAP") if now - started >= self.motion_cap_s else []
         self._motion = None
         if self._fail_reason is not None:
             reason, self._fail_reason = self._fail_reason, None
@@ -333,6 +355,7 @@ class KickerEmulator:
         self._slave: int | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._write_lock = threading.Lock()  # lines from two threads never interleave
         self.port: str | None = None
 
     def start(self) -> str:
@@ -362,15 +385,19 @@ class KickerEmulator:
             out = self.firmware.feed(data) if data else self.firmware.poll()
             if out:
                 try:
-                    os.write(master, out)
+                    self.send(out)
                 except OSError:
                     return
 
+    def send(self, data: bytes) -> None:
+        """Send bytes to the host (the firmware's answers made outside this thread)."""
+        if data and self._master is not None:
+            with self._write_lock:
+                os.write(self._master, data)
+
     def press_estop(self) -> None:
         """Press the robot's e-stop button (the firmware latches and tells the host)."""
-        out = self.firmware.press_estop()
-        if out and self._master is not None:
-            os.write(self._master, out)
+        self.send(self.firmware.press_estop())
 
     def stop(self) -> None:
         """Stop the thread and close both ends. Idempotent."""

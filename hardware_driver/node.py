@@ -86,6 +86,8 @@ __all__ = ["NODE_NAME", "Driver", "ControlListener", "main"]
 
 #: The driver's name in heartbeats.
 NODE_NAME = "hardware_driver"
+#: The serial read timeout between frames with the simulated camera (``lexlcm driver hil``).
+HIL_KICKER_POLL_S = 0.001
 #: An approach turning less than this is skipped (with approach_tolerance_m).
 APPROACH_TOLERANCE_DEG = 2.0
 
@@ -160,11 +162,18 @@ class Driver:
         perception: the learner's perception plugin (finds the object in a frame).
         control_listener: polled for WORLD_CONTROL while an action runs (None:
             such commands wait until the action has ended).
+        experimenter: whoever puts the object in front of the robot: its
+            ``place(command)`` is called on START_TRIAL and PRESENT before the
+            driver looks for the object, and a ``ValueError`` it raises refuses
+            the command with its text (:class:`hardware_driver.hil.SimulationHands`).
+            None on the real robot: a human places the objects.
     """
 
     def __init__(self, node: Node, camera: Camera, kicker: KickerLink, config: DriverConfig,
-                 perception: Any, control_listener: ControlListener | None = None):
+                 perception: Any, control_listener: ControlListener | None = None,
+                 experimenter: Any = None):
         self.node = node
+        self.experimenter = experimenter
         self.camera = camera
         self.kicker = kicker
         self.config = config
@@ -186,6 +195,8 @@ class Driver:
         self._ground: GroundPlaneCamera | None = None
         self._ground_size: tuple[int, int] | None = None
         self._busy = False
+        #: the last frame in which the perception found the object, with its percept
+        self._seen: tuple[camera_frame_t, Any] | None = None
         self._beat_at = 0.0
         self._last_frame_at: float | None = None
         self._opened = False
@@ -332,6 +343,8 @@ class Driver:
         if perceive:
             percept = self.perception.perceive(image_from_msg(msg))
             self.watch.update(percept.found, percept.centroid if percept.found else None)
+            if percept.found:
+                self._seen = (msg, percept)
         self._service()
         return msg, percept
 
@@ -523,6 +536,7 @@ class Driver:
         c = self.config
         self.stats["actions"] += 1
         before, _ = self._locate(c.lost_frames)
+        self._seen = None
         move: BaseMove = IDENTITY
         if request.action == action_t.KICK:
             self.kicker.kick(c.kick_speed_pct, idle=self._idle)
@@ -536,18 +550,27 @@ class Driver:
             move = circle_move(c.working_distance_m, angle)
         # the frames "after the action" are those captured after it ended
         self.stats["frames_flushed"] += self.camera.flush()
-        # wait until the object is at rest or lost (section 3.2.3: reward from its displacement)
+        # wait until the object is at rest or lost (section 3.2.3: reward from its
+        # displacement), at most settle_max_s of the camera's time
         self.watch.restart()
-        deadline = self.node.clock() + c.settle_max_s
+        deadline_us = None
         last_found = None
         while True:
             grabbed = self.pump(perceive=True)
-            if grabbed is not None and grabbed[1].found:
-                last_found = grabbed
-            if self.watch.lost or self.watch.settled or self.node.clock() >= deadline:
+            if grabbed is not None:
+                if deadline_us is None:
+                    deadline_us = grabbed[0].camera_utime + round(c.settle_max_s * 1e6)
+                if grabbed[1].found:
+                    last_found = grabbed
+            if self.watch.lost or self.watch.settled or \
+                    (grabbed is not None and grabbed[0].camera_utime >= deadline_us):
                 break
         lost = self.watch.lost or last_found is None
-        after = None if lost else self._floor_point(last_found[0], last_found[1].centroid)
+        # A lost object moved at least as far as the last place it was seen (during the
+        # action or after it): a kick that sends it out of view is its largest move.
+        last_seen = last_found if not lost else self._seen
+        after = None if last_seen is None else \
+            self._floor_point(last_seen[0], last_seen[1].centroid)
         moved = displacement(before, after, move) if before is not None and after is not None \
             else 0.0
         if not lost and after is not None and c.approach_after_action:
@@ -648,6 +671,16 @@ class Driver:
             return self._event(trial_event_t.SHUTTING_DOWN, phase=command.phase)
         return self._refused(command, f"unknown command {kind}")
 
+    def _place(self, command: world_control_t) -> trial_event_t | None:
+        """The experimenter places the object (if there is one); a REFUSED if it cannot."""
+        if self.experimenter is None:
+            return None
+        try:
+            self.experimenter.place(command)
+        except ValueError as e:
+            return self._refused(command, str(e))
+        return None
+
     def _wait_for_object(self, command: world_control_t) -> tuple[camera_frame_t, Any] | None:
         """Frames until the perception finds an object (held back), or None after start_wait_s."""
         deadline = self.node.clock() + self.config.start_wait_s
@@ -660,6 +693,9 @@ class Driver:
                 return None
 
     def _start(self, command: world_control_t) -> list[tuple[str, Any]] | trial_event_t:
+        refusal = self._place(command)
+        if refusal is not None:
+            return refusal
         self.watch.restart()
         found = self._wait_for_object(command)
         if found is None:
@@ -690,6 +726,9 @@ class Driver:
             self._trial.reason = trial_event_t.REASON_ABORTED
             self._trial.last_frame_seq = self.last_frame_seq
             self._finish(self._trial)
+        refusal = self._place(command)
+        if refusal is not None:
+            return refusal
         found = self._wait_for_object(command)
         if found is None:
             return self._refused(command, f"no object in view within "
@@ -738,10 +777,12 @@ def _calibrate(args: Any) -> int:
 
 
 def main(args: Any) -> int:
-    """``lexlcm driver [probe|calibrate] [CONFIG] [--camera SRC] [--kicker PORT] ...``.
+    """``lexlcm driver [probe|calibrate|hil] [CONFIG] [--camera SRC] [--kicker PORT] ...``.
 
     Without a word it runs the driver; ``probe`` checks each device once and
-    ``calibrate`` writes a calibration file (:mod:`hardware_driver.probe`).
+    ``calibrate`` writes a calibration file (:mod:`hardware_driver.probe`);
+    ``hil`` runs the driver with the PyBullet world as its robot
+    (:mod:`hardware_driver.hil`, ``run.world: hil``).
 
     Returns:
         0 after a clean stop (SIGINT, SIGTERM or SHUTDOWN); for probe, 1 if a part failed.
@@ -760,7 +801,7 @@ def main(args: Any) -> int:
     task = None
     if words is not None:
         words = list(words)
-        if words and words[0] in ("probe", "calibrate"):
+        if words and words[0] in ("probe", "calibrate", "hil"):
             task = words.pop(0)
         if len(words) > 1:
             raise ConfigError(f"expected at most one CONFIG, got {' '.join(words)!r}")
@@ -776,7 +817,8 @@ def main(args: Any) -> int:
         changes["kicker_port"] = args.kicker
     if changes:
         driver_config = driver_config.replace(**changes)
-    lcm_section = config.data["lcm"]
+    if task == "hil":
+        return _run_hil(config, driver_config)
 
     emulator = None
     port = driver_config.kicker_port
@@ -797,6 +839,24 @@ def main(args: Any) -> int:
         finally:
             if emulator is not None:
                 emulator.stop()
+    try:
+        _serve(config, driver_config, port, lambda: open_camera(driver_config.camera,
+                                                                 driver_config))
+    finally:
+        if emulator is not None:
+            emulator.stop()
+    return 0
+
+
+def _serve(config: Any, driver_config: DriverConfig, port: str,
+           make_camera: Callable[[], Camera], experimenter: Any = None,
+           kicker_poll_s: float = 0.01) -> None:
+    """Open the kicker on ``port`` and the camera, and run the driver on the config's bus.
+
+    ``kicker_poll_s``: the serial read timeout between two camera frames while a
+    motion runs (:class:`~hardware_driver.kicker.KickerLink` ``poll_s``).
+    """
+    lcm_section = config.data["lcm"]
     perception = _build_perception(config)
     node = None
     driver = None
@@ -805,14 +865,16 @@ def main(args: Any) -> int:
         kicker = KickerLink(port, baud=driver_config.kicker_baud,
                             ack_timeout_s=driver_config.kicker_ack_timeout_s,
                             retries=driver_config.kicker_retries,
-                            motion_timeout_s=driver_config.kicker_motion_timeout_s)
-        camera = open_camera(driver_config.camera, driver_config)
+                            motion_timeout_s=driver_config.kicker_motion_timeout_s,
+                            poll_s=kicker_poll_s)
+        camera = make_camera()
         node = Node(NODE_NAME, url=lcm_section["url"], prefix=lcm_section["prefix"],
                     heartbeat_period_s=lcm_section["heartbeat_period_s"])
         node.state = "starting"
         node.install_signal_handlers()
         listener = ControlListener(lcm_section["url"], lcm_section["prefix"])
-        driver = Driver(node, camera, kicker, driver_config, perception, listener)
+        driver = Driver(node, camera, kicker, driver_config, perception, listener,
+                        experimenter=experimenter)
         driver.open()
         driver.run()
     finally:
@@ -824,6 +886,32 @@ def main(args: Any) -> int:
                 node.close()
             if listener is not None:
                 listener.close()
-            if emulator is not None:
-                emulator.stop()
+
+
+def _run_hil(config: Any, driver_config: DriverConfig) -> int:
+    """``lexlcm driver hil``: the driver with the PyBullet world as its robot (hardware_driver.hil)."""
+    from hardware_driver.emulator import KickerEmulator
+    from hardware_driver.hil import (SimulatedFirmware, SimulationCamera, SimulationHands,
+                                     hil_driver_config, open_robot)
+
+    robot = open_robot(config)
+    emulator = None
+    try:
+        driver_config = hil_driver_config(driver_config, robot.world.config)
+        firmware = SimulatedFirmware(robot, watchdog_s=driver_config.emulator_watchdog_s,
+                                     motion_cap_s=driver_config.emulator_motion_cap_s)
+        emulator = KickerEmulator(firmware)
+        port = emulator.start()
+        log.info("hardware in the loop: the driver on the PyBullet world (seed %d), the "
+                 "firmware emulator on %s", config.data["seed"], port)
+        _serve(config, driver_config, port,
+               lambda: SimulationCamera(robot, firmware, emulator,
+                                        frame_rate_hz=driver_config.frame_rate_hz),
+               experimenter=SimulationHands(robot),
+               # a simulated camera has no frame period to wait for: read the line briefly
+               kicker_poll_s=HIL_KICKER_POLL_S)
+    finally:
+        if emulator is not None:
+            emulator.stop()
+        robot.close()
     return 0

@@ -20,13 +20,15 @@ class ObjectWatch:
     Args:
         lost_frames: the object is lost once it was not found in this many
             consecutive frames.
-        settle_frames: the object is at rest once its centroid moved by at most
-            ``settle_px`` between consecutive frames this many times running.
-        settle_px: the stillness threshold, pixels per frame.
+        settle_frames: the object is at rest once its centroid stayed within
+            ``settle_px`` of one place for this many frames running (after the first).
+        settle_px: the stillness threshold, pixels.
 
     Attributes:
         misses: consecutive frames without the object (0 after a detection).
-        still: consecutive frame pairs in which the found object stayed within ``settle_px``.
+        still: consecutive frames in which the found object stayed within ``settle_px``
+            of where it was when the count began (a slow roll of less than
+            ``settle_px`` a frame drifts out of it, so it is not taken for rest).
         centroid: the last centroid found, ``(x, y)`` pixels, or None.
         frames: frames seen since the last :meth:`restart`.
     """
@@ -48,7 +50,7 @@ class ObjectWatch:
         self.misses = 0
         self.still = 0
         self.frames = 0
-        self._previous: tuple[float, float] | None = None
+        self._anchor: tuple[float, float] | None = None
 
     def update(self, found: bool, centroid: tuple[float, float] | None = None) -> None:
         """Count one frame: whether the object was found, and where."""
@@ -56,15 +58,15 @@ class ObjectWatch:
         if not found or centroid is None or any(math.isnan(c) for c in centroid):
             self.misses += 1
             self.still = 0
-            self._previous = None
+            self._anchor = None
             return
         self.misses = 0
-        if self._previous is not None and math.dist(centroid, self._previous) <= self.settle_px:
+        self.centroid = (float(centroid[0]), float(centroid[1]))
+        if self._anchor is not None and math.dist(self.centroid, self._anchor) <= self.settle_px:
             self.still += 1
         else:
             self.still = 0
-        self._previous = (float(centroid[0]), float(centroid[1]))
-        self.centroid = self._previous
+            self._anchor = self.centroid
 
     @property
     def lost(self) -> bool:
@@ -73,5 +75,5 @@ class ObjectWatch:
 
     @property
     def settled(self) -> bool:
-        """Found and still for ``settle_frames`` consecutive frame pairs."""
+        """Found, and within ``settle_px`` of one place, for ``settle_frames`` frames running."""
         return self.still >= self.settle_frames

@@ -94,8 +94,9 @@ CAREGIVER_PARAMS: dict[str, Param] = {
 }
 
 RUN_PARAMS: dict[str, Param] = {
-    "world": Param(str, "bullet", "the world process: bullet (PyBullet) or driver (real robot)",
-                   choices=("bullet", "driver")),
+    "world": Param(str, "bullet", "the world process: bullet (PyBullet), driver (real robot) "
+                   "or hil (the real robot's driver with the PyBullet world as its robot)",
+                   choices=("bullet", "driver", "hil")),
     "restart_dead": Param(bool, False, "restart a child that dies instead of stopping the run"),
     "max_restarts": Param(int, 3, "restarts per child before the run stops", low=0),
     "record_log": Param(bool, False, "record the whole run as an LCM log (run.lcmlog)"),

@@ -48,6 +48,10 @@ from lexlcm.errors import CheckpointError, ConfigError, LexlcmError, shown
 from lexlcm.plugins import imports_not_run
 
 CHILD_NAMES = ("world", "learner", "caregiver")
+#: ``run.world`` -> the ``lexlcm`` subcommand that runs the world: the PyBullet world,
+#: the real robot's driver, or that driver with the PyBullet world as its robot
+#: (hardware in the loop, hardware_driver/hil.py).
+WORLD_COMMANDS = {"bullet": ("world",), "driver": ("driver",), "hil": ("driver", "hil")}
 
 
 class ChildDied(LexlcmError):
@@ -243,7 +247,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     config_path = prepare(config, out)
     images = ensure_test_images(config, out)
     exe = [sys.executable, "-m", "lexlcm"]
-    world_cmd = "world" if config.data["run"]["world"] == "bullet" else "driver"
+    world_cmd = WORLD_COMMANDS[config.data["run"]["world"]]
     learner_dir = out / "learner"
 
     def learner_argv(from_checkpoint: bool) -> list[str]:
@@ -257,7 +261,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     caregiver_argv = [*exe, "caregiver", str(config_path), "--out", str(out),
                       "--set", f"experiment.test_images_file={images}"]
     children = [
-        Child("world", [*exe, world_cmd, str(config_path)], out / "world.log"),
+        Child("world", [*exe, *world_cmd, str(config_path)], out / "world.log"),
         Child("learner", learner_argv(resume), out / "learner.log"),
         Child("caregiver", caregiver_argv, out / "caregiver.log"),
     ]

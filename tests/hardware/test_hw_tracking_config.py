@@ -53,6 +53,22 @@ def test_motion_or_a_miss_breaks_stillness():
     assert w.still == 0                 # a miss in between: no pair to compare
 
 
+def test_a_slow_roll_is_not_taken_for_rest():
+    """Stillness was judged frame to frame: an object drifting less than settle_px a frame
+    (a far ball rolling slowly) counted as at rest, and its reward was measured mid-roll."""
+    w = watch()
+    for k in range(20):
+        w.update(True, (10.0 + 0.6 * k, 10.0))      # 0.6 px a frame, settle_px 1.0
+        assert not w.settled
+
+
+def test_jitter_about_one_place_is_rest():
+    w = watch()
+    for c in [(10.0, 10.0), (10.8, 10.0), (9.4, 10.0)]:  # within 1 px of (10, 10), not of each other
+        w.update(True, c)
+    assert w.settled
+
+
 def test_restart_keeps_the_last_centroid():
     w = watch()
     w.update(True, (7.0, 8.0))
