@@ -18,9 +18,12 @@ wheels were stopped and why, for the safety tests.
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import select
+import struct
+import termios
 import threading
 import time
 import tty
@@ -356,6 +359,7 @@ class KickerEmulator:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._write_lock = threading.Lock()  # lines from two threads never interleave
+        self._io_lock = threading.Lock()     # one thread at a time reads and answers
         self.port: str | None = None
 
     def start(self) -> str:
@@ -378,22 +382,61 @@ class KickerEmulator:
             try:
                 due = self.firmware.seconds_to_next_event()
                 wait = 0.05 if due is None else min(0.05, due)
-                readable, _, _ = select.select([master], [], [], wait)
-                data = os.read(master, 256) if readable else b""
+                select.select([master], [], [], wait)
+                if not self._answer(master):
+                    with self._io_lock:
+                        self.send(self.firmware.poll())
             except OSError:  # closed under us by stop()
                 return
-            out = self.firmware.feed(data) if data else self.firmware.poll()
-            if out:
-                try:
-                    self.send(out)
-                except OSError:
-                    return
+
+    def _answer(self, master: int) -> bool:
+        """Read what the host has sent (without waiting) and answer it; False if nothing came."""
+        with self._io_lock:
+            readable, _, _ = select.select([master], [], [], 0)
+            if not readable:
+                return False
+            self.send(self.firmware.feed(os.read(master, 256)))
+            return True
+
+    def answer_pending(self) -> None:
+        """Read and answer, from the caller's thread, every line the host has sent so far.
+
+        The simulated camera calls it before it runs the simulation on, so a command
+        the host wrote before asking for a frame acts from that frame on, whichever
+        thread happens to read it (hardware_driver.hil).
+        """
+        master = self._master
+        if master is None:
+            return
+        while self._answer(master):
+            pass
 
     def send(self, data: bytes) -> None:
         """Send bytes to the host (the firmware's answers made outside this thread)."""
         if data and self._master is not None:
             with self._write_lock:
                 os.write(self._master, data)
+
+    def deliver(self, data: bytes, timeout_s: float = 0.1) -> None:
+        """Send bytes and wait (up to ``timeout_s``) until the host's end can read them.
+
+        The pty moves bytes to the host's end asynchronously; a caller in the
+        host's own thread (the simulated camera, hardware_driver.hil) waits so
+        that the host's next read finds them, whatever the machine's load.
+        """
+        if not data or self._slave is None:
+            return
+        before = self._readable_by_host()
+        self.send(data)
+        deadline = time.monotonic() + timeout_s
+        while self._readable_by_host() < before + len(data) and time.monotonic() < deadline:
+            time.sleep(0.0002)
+
+    def _readable_by_host(self) -> int:
+        try:
+            return struct.unpack("i", fcntl.ioctl(self._slave, termios.FIONREAD, b"\0" * 4))[0]
+        except (OSError, TypeError):
+            return 0
 
     def press_estop(self) -> None:
         """Press the robot's e-stop button (the firmware latches and tells the host)."""

@@ -132,9 +132,12 @@ class SimulationCamera(Camera):
     def grab(self, timeout_s: float) -> Frame | None:
         if self._t0 is None:
             raise RuntimeError("camera bullet: grab() before start()")
+        # what the host sent before asking for this frame acts from this frame on
+        self.emulator.answer_pending()
         out = self.firmware.advance(1.0 / self.frame_rate_hz)
-        if out:
-            self.emulator.send(out)
+        # a DONE is readable before the host reads the line again: it learns of the
+        # end of a motion in the frame in which it happened, however loaded the machine
+        self.emulator.deliver(out)
         rgb = self.robot.render()
         self.frames += 1
         return Frame(rgb, "rgb8", camera_utime=round((self._t0 + self.frames / self.frame_rate_hz)

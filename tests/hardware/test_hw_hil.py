@@ -316,3 +316,28 @@ def test_an_object_kicked_out_of_view_is_rewarded_for_the_way_it_was_seen_to_go(
     assert result.object_lost and result.trial_done
     truth = float(np.linalg.norm(np.array(hil.world.ground_truth().object_position[:2]) - start))
     assert 0.4 < result.displacement_m <= truth + 0.02
+
+
+def test_the_loop_is_repeatable_frame_for_frame(loop):
+    """A command the host wrote before asking for a frame must act from that frame on, and a
+    DONE must reach the host in the frame its motion ended, whichever thread and however
+    loaded the machine (KickerEmulator.answer_pending, .deliver): the same commands then
+    give the same physics, step for step."""
+    runs = []
+    for _ in range(2):
+        hil = loop()
+        hil.robot.place("box", 1, trial=True)
+        starts = []
+        original = hil.robot._start
+
+        def start(kind, args, motion, hil=hil, starts=starts, original=original):
+            starts.append((kind, hil.world.physics_steps))
+            original(kind, args, motion)
+
+        hil.robot._start = start
+        hil.link.kick(100, idle=hil.idle)
+        hil.link.circle(-40.0, 0.33, idle=hil.idle)
+        hil.link.move(0.05, 0.0, 10.0, idle=hil.idle)
+        runs.append((starts, hil.frames, hil.world.ground_truth().object_position, hil.pose()))
+    assert runs[0] == runs[1]
+    assert [kind for kind, _ in runs[0][0]] == ["kick", "circle", "move"]
