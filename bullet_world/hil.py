@@ -1,4 +1,4 @@
-"""The PyBullet world as the real robot's body, for the hardware driver in the loop (``run.world: hil``).
+"""The PyBullet world as the robot's body for the hardware driver in the loop (``run.world: hil``).
 
 :class:`SimulatedRobot` moves the world's robot the way the kicker's firmware
 moves the real one (docs/hardware.md, "Serial protocol"): a motion command
@@ -17,8 +17,11 @@ of the robot for a trial or a presentation, at the pose the PyBullet world
 itself would draw for it (``World._place``, seeded by ``(seed, index)``), so
 the two worlds start every trial the same way.
 
-Not thread-safe by itself beyond its own lock: every PyBullet call is made
-under it, from whichever thread calls.
+It drives the world's own scene, physics step and renderer (``World``'s
+helpers, of this package), so the bodies, the physics and the pixels are the
+PyBullet world's exactly; only who decides the motions differs. Every
+PyBullet call is made under one lock, from whichever thread calls (the
+firmware emulator's, for a stop, or the driver's).
 """
 
 from __future__ import annotations

@@ -889,10 +889,15 @@ def _serve(config: Any, driver_config: DriverConfig, port: str,
 
 
 def _run_hil(config: Any, driver_config: DriverConfig) -> int:
-    """``lexlcm driver hil``: the driver with the PyBullet world as its robot (hardware_driver.hil)."""
+    """``lexlcm driver hil``: the driver with the PyBullet world as its robot (:mod:`.hil`)."""
     from hardware_driver.emulator import KickerEmulator
-    from hardware_driver.hil import (SimulatedFirmware, SimulationCamera, SimulationHands,
-                                     hil_driver_config, open_robot)
+    from hardware_driver.hil import (
+        SimulatedFirmware,
+        SimulationCamera,
+        SimulationHands,
+        hil_driver_config,
+        open_robot,
+    )
 
     robot = open_robot(config)
     emulator = None

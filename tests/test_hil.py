@@ -10,12 +10,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
+from short_runs import short_run_yaml
 
 from lexlcm.experiment.protocol import read_events
-from short_runs import short_run_yaml
 
 pytestmark = [pytest.mark.udpm, pytest.mark.slow, pytest.mark.timeout(400)]
 

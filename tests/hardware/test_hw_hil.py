@@ -1,4 +1,4 @@
-"""The hardware-in-the-loop adapters (hardware_driver/hil.py, bullet_world/hil.py) and the driver on them.
+"""The hardware-in-the-loop adapters (hardware_driver/hil.py, bullet_world/hil.py) and the driver.
 
 Real pieces throughout: the PyBullet world, the firmware emulator on a pty,
 :class:`~hardware_driver.kicker.KickerLink` over it, the learner's perception,
@@ -19,10 +19,14 @@ from bullet_world.world import World
 from hardware_driver.camera import FrameSequencer
 from hardware_driver.config import DriverConfig
 from hardware_driver.emulator import KickerEmulator
-from hardware_driver.geometry import circle_move, to_new_frame
-from hardware_driver.hil import (SimulatedFirmware, SimulationCamera, SimulationHands,
-                                 hil_driver_config)
-from hardware_driver.kicker import KickerLink, KickerRefused
+from hardware_driver.geometry import BaseMove, circle_move, to_new_frame
+from hardware_driver.hil import (
+    SimulatedFirmware,
+    SimulationCamera,
+    SimulationHands,
+    hil_driver_config,
+)
+from hardware_driver.kicker import MOVE, KickerLink, KickerRefused, encode_line
 from hardware_driver.node import HIL_KICKER_POLL_S, Driver
 from lexlcm.bus.node import STEP_RESULT, TRIAL_EVENT, Node
 from lexlcm.core.features import GreenCarpetPerception
@@ -167,8 +171,6 @@ def test_a_base_move_goes_to_the_point_in_the_robot_frame(loop):
     before = robot_frame(pose0, far)
     hil.link.move(-0.10, 0.05, 15.0, idle=hil.idle)
     after = robot_frame(hil.pose(), far)
-    from hardware_driver.geometry import BaseMove
-
     assert after == pytest.approx(to_new_frame(before, BaseMove(-0.10, 0.05, 15.0)), abs=0.01)
 
 
@@ -199,8 +201,6 @@ def test_the_watchdog_stops_the_simulated_robot_when_the_host_falls_silent(loop)
     hil = loop()
     hil.robot.place("box", 2, trial=True)
     # the host starts a long move and then never beats (nor reads) again
-    from hardware_driver.kicker import MOVE, encode_line
-
     hil.link._write(encode_line(MOVE, 900, -2000, 0, 0))
     deadline = time.monotonic() + 2.0
     while not hil.robot.moving and time.monotonic() < deadline:
