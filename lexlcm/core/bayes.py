@@ -342,6 +342,10 @@ class BayesianModules(BehaviorLearner):
         self._totals_cache.pop(look, None)
         old = self.n_modules
         renumber, made = self._reassign()
+        for g, out in (self._look_prior.items() if renumber is not None else ()):
+            self._look_prior[g] = np.zeros(self.n_modules)  # a look's prior follows
+            for k, j in ((k, j) for k, j in enumerate(renumber[:len(out)]) if j >= 0):
+                self._look_prior[g][j] = out[k]
         after = self.trial_modules()
         moved = [b if b < 0 or renumber is None else renumber[b] for b in before]
         options, scores = self.posterior(look)
@@ -363,10 +367,7 @@ class BayesianModules(BehaviorLearner):
 
     # --------------------------------------------------------------- internals
     def _clear_trial(self) -> None:
-        self._states: list[int] = []
-        self._actions: list[int] = []
-        self._rewards: list[float] = []
-        self._next_states: list[int] = []
+        self._states, self._actions, self._rewards, self._next_states = [], [], [], []
         self._look = -1
         self._prior_now = np.zeros(self.n_modules)
         self._acting: int | None = None

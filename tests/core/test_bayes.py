@@ -235,6 +235,8 @@ def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_th
     assert learner.n_modules == 1
     assert result.renumber == [0, -1]
     assert learner.trial_modules() == [0] * len(learner.trial_modules())
+    # the looks' photometric priors follow the renumbering: one entry per module
+    assert all(len(p) == 1 for p in learner._look_prior.values())
 
 
 def test_an_undecided_look_waits_and_teaches_no_module():
