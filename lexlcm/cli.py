@@ -105,10 +105,12 @@ def _add_caregiver(p: argparse.ArgumentParser) -> None:
 
 
 def _add_driver(p: argparse.ArgumentParser) -> None:
-    p.add_argument("words", nargs="*", metavar="[probe|calibrate] [CONFIG]",
+    p.add_argument("words", nargs="*", metavar="[probe|calibrate|hil] [CONFIG]",
                    help="'probe': list the IEEE 1394 cameras, grab one frame to a PNG, ping the "
                         "kicker; 'calibrate': intrinsics, distortion and floor homography from "
-                        "chessboard images; then the YAML config file or shipped config name")
+                        "chessboard images; 'hil': the driver with the PyBullet world as its "
+                        "robot (what lexlcm run --set run.world=hil starts); then the YAML "
+                        "config file or shipped config name")
     _config_args(p, positional=False)
     p.add_argument("--out", default=None, metavar="FILE",
                    help="probe: the PNG of one frame (default probe.png); calibrate: the "
