@@ -33,7 +33,7 @@ from collections.abc import Callable, Iterator
 import pybullet as p
 
 from bullet_world.bodies import build_robot
-from bullet_world.world import _STREAM_PRESENT, _STREAM_TRIAL, World, _wrap
+from bullet_world.world import _STREAM_PRESENT, _STREAM_TRIAL, Strike, World, _wrap
 
 __all__ = ["SimulatedRobot", "Motion"]
 
@@ -233,7 +233,7 @@ class SimulatedRobot:
         serial protocol's ``K`` says.
         """
         w = self.world
-        cfg, robot, c = w.config, w._robot, w.client
+        cfg = w.config
         dt = cfg.time_step_s
         start = w._robot_pose()
         gap = self._range_ahead() if cfg.kick_gap_m is not None else None
@@ -243,42 +243,14 @@ class SimulatedRobot:
             dx, dy = advance * math.cos(yaw), advance * math.sin(yaw)
             yield from self._follow(lambda s: (x0 + s * dx, y0 + s * dy, yaw),
                                     advance / cfg.robot_speed_m_s, settle_s=0.02)
-        speed = cfg.kick_arm_speed_rad_s * float(speed_pct) / 100.0
-        for j in robot.arm_joints:
-            p.setJointMotorControl2(robot.body, j, p.VELOCITY_CONTROL, targetVelocity=speed,
-                                    force=cfg.kick_arm_torque_nm, physicsClientId=c)
-        swing_end = math.radians(cfg.kick_angle_deg)
-        swinging = set(robot.arm_joints)
-        touched: set[int] = set()
-        apart = {j: 0 for j in robot.arm_joints}
-        release = None if cfg.kick_release_s is None else max(1, round(cfg.kick_release_s / dt))
-        obj = w._object.body if w._object is not None else -1
-
-        def retract(j: int) -> None:
-            p.setJointMotorControl2(robot.body, j, p.POSITION_CONTROL, targetPosition=0.0,
-                                    force=cfg.kick_arm_torque_nm,
-                                    maxVelocity=cfg.kick_return_speed_rad_s, physicsClientId=c)
-            swinging.discard(j)
-
-        # the strike, as World._kick's: an arm retracts at the end of its swing (or
-        # kick_release_s after it left the object); one blocked gives up after a second
+        strike = Strike(w, cfg.kick_arm_speed_rad_s * float(speed_pct) / 100.0)
+        # World._kick's strike; an arm blocked by a heavy object gives up after a second
         for _ in range(round(1.0 / dt)):
             w._simulate(1)
             yield
-            for j in sorted(swinging):
-                if obj >= 0 and p.getContactPoints(robot.body, obj, linkIndexA=j,
-                                                   physicsClientId=c):
-                    touched.add(j)
-                    apart[j] = 0
-                elif j in touched:
-                    apart[j] += 1
-                angle = p.getJointState(robot.body, j, physicsClientId=c)[0]
-                if angle >= swing_end or (release is not None and apart[j] >= release):
-                    retract(j)
-            if not swinging:
+            if strike.after_step():
                 break
-        for j in sorted(swinging):
-            retract(j)
-        yield from self._steps(math.ceil(swing_end / cfg.kick_return_speed_rad_s / dt) + 1)
+        strike.finish()
+        yield from self._steps(strike.return_steps)
         if advance > 0.002:
             yield from self._drive(*start)

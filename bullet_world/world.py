@@ -43,7 +43,7 @@ from bullet_world.config import WorldConfig
 from bullet_world.object_set import ObjectSet, load_objects
 
 __all__ = ["ACTION_KICK", "ACTION_CLOCKWISE", "ACTION_ANTICLOCKWISE", "ACTION_NAMES",
-           "N_ACTIONS", "Observation", "StepOutcome", "GroundTruth", "World"]
+           "N_ACTIONS", "Observation", "StepOutcome", "GroundTruth", "Strike", "World"]
 
 ACTION_KICK = 0
 ACTION_CLOCKWISE = 1
@@ -166,6 +166,64 @@ class _Trial:
 def _wrap(angle: float) -> float:
     """An angle in radians wrapped into ``[-pi, pi)``."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class Strike:
+    """Both arms of the world's robot swinging forward at ``speed`` (rad/s), velocity
+    controlled with a bounded torque, so the impulse the object receives comes from the
+    arms hitting it.
+
+    Call :meth:`after_step` after each physics step: an arm retracts at the end of its
+    short swing (a strike, not a shove), or, if ``kick_release_s`` is set, once it has
+    been apart from the object that long. Retracting at the first loss of contact cut
+    the strike short: the fingers bounce off for a step right after touching.
+    """
+
+    def __init__(self, world: World, speed: float):
+        cfg, self._robot, self._client = world.config, world._robot, world.client
+        self._cfg = cfg
+        for j in self._robot.arm_joints:
+            p.setJointMotorControl2(self._robot.body, j, p.VELOCITY_CONTROL,
+                                    targetVelocity=speed, force=cfg.kick_arm_torque_nm,
+                                    physicsClientId=self._client)
+        dt = cfg.time_step_s
+        self._swing_end = math.radians(cfg.kick_angle_deg)
+        self.swinging = set(self._robot.arm_joints)
+        self._touched: set[int] = set()
+        self._apart = {j: 0 for j in self._robot.arm_joints}
+        self._release = None if cfg.kick_release_s is None else \
+            max(1, round(cfg.kick_release_s / dt))
+        self._object = world._object.body if world._object is not None else None
+        #: physics steps the retracted arms need to come back to rest
+        self.return_steps = math.ceil(self._swing_end / cfg.kick_return_speed_rad_s / dt) + 1
+
+    def retract(self, j: int) -> None:
+        p.setJointMotorControl2(self._robot.body, j, p.POSITION_CONTROL, targetPosition=0.0,
+                                force=self._cfg.kick_arm_torque_nm,
+                                maxVelocity=self._cfg.kick_return_speed_rad_s,
+                                physicsClientId=self._client)
+        self.swinging.discard(j)
+
+    def after_step(self) -> bool:
+        """Contacts and angles after one physics step; True once every arm retracts."""
+        robot, c = self._robot, self._client
+        for j in sorted(self.swinging):
+            if self._object is not None and p.getContactPoints(
+                    robot.body, self._object, linkIndexA=j, physicsClientId=c):
+                self._touched.add(j)
+                self._apart[j] = 0
+            elif j in self._touched:
+                self._apart[j] += 1
+            angle = p.getJointState(robot.body, j, physicsClientId=c)[0]
+            if angle >= self._swing_end or (self._release is not None
+                                            and self._apart[j] >= self._release):
+                self.retract(j)
+        return not self.swinging
+
+    def finish(self) -> None:
+        """Retract the arms still swinging (blocked ones give up)."""
+        for j in sorted(self.swinging):
+            self.retract(j)
 
 
 class World:
@@ -610,52 +668,17 @@ class World:
         The arms' motors are velocity-controlled with a bounded torque, so the
         impulse the object receives comes from the arms hitting it.
         """
-        c, cfg, robot = self.client, self.config, self._robot
+        cfg = self.config
         dt = cfg.time_step_s
         self._aim()
         self._close_in()
-        for j in robot.arm_joints:
-            p.setJointMotorControl2(robot.body, j, p.VELOCITY_CONTROL,
-                                    targetVelocity=cfg.kick_arm_speed_rad_s,
-                                    force=cfg.kick_arm_torque_nm, physicsClientId=c)
-        swing_end = math.radians(cfg.kick_angle_deg)
-        swinging = set(robot.arm_joints)
-        touched: set[int] = set()
-        apart = {j: 0 for j in robot.arm_joints}
-        release = None if cfg.kick_release_s is None else max(1, round(cfg.kick_release_s / dt))
-        obj = self._object.body
-
-        def retract(j: int) -> None:
-            p.setJointMotorControl2(robot.body, j, p.POSITION_CONTROL, targetPosition=0.0,
-                                    force=cfg.kick_arm_torque_nm,
-                                    maxVelocity=cfg.kick_return_speed_rad_s, physicsClientId=c)
-            swinging.discard(j)
-
-        def arms_out(_: int) -> bool:
-            # An arm retracts at the end of its short swing (a strike, not a shove), or,
-            # if kick_release_s is set, once it has been apart from the object that
-            # long. Retracting at the first loss of contact cut the strike short: the
-            # fingers bounce off for a step right after touching.
-            for j in sorted(swinging):
-                contact = bool(p.getContactPoints(robot.body, obj, linkIndexA=j,
-                                                  physicsClientId=c))
-                if contact:
-                    touched.add(j)
-                    apart[j] = 0
-                elif j in touched:
-                    apart[j] += 1
-                angle = p.getJointState(robot.body, j, physicsClientId=c)[0]
-                if angle >= swing_end or (release is not None and apart[j] >= release):
-                    retract(j)
-            return not swinging
-
+        strike = Strike(self, cfg.kick_arm_speed_rad_s)
         # an arm blocked by a heavy object gives up after a second
-        self._simulate(round(1.0 / dt), arms_out)
-        for j in sorted(swinging):
-            retract(j)
+        self._simulate(round(1.0 / dt), lambda _: strike.after_step())
+        strike.finish()
         need = max(1, round(cfg.settle_time_s / dt))
         # the arms need this long to come back to rest
-        min_steps = math.ceil(swing_end / cfg.kick_return_speed_rad_s / dt) + 1
+        min_steps = strike.return_steps
         quiet = [0]
 
         def at_rest(i: int) -> bool:
