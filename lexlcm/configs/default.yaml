@@ -14,7 +14,8 @@ learner:
   # The paper's modules (eqs. 2-5, Table 1: gamma 0.3) identified by posterior-predictive
   # evidence (docs/behavior_learning.md): each look's trials are scored by each module's
   # Dirichlet posterior predictive, with a Chinese restaurant prior over modules
-  # (concentration alpha) times exp(look_weight x the behaviour categoriser's response);
+  # (concentration alpha) times exp(look_weight x r / (1 + |r|)), r the behaviour
+  # categoriser's response;
   # a look is assigned when its log posterior odds reach decision_log_odds, and every
   # look is re-assigned after every trial.
   behavior: {type: bayesian_modules, gamma: 0.3, concentration: 1.0, alpha: 1.0,
@@ -23,9 +24,11 @@ learner:
   # Table 1: beta 1.0, alpha 0.99, w0 0.5 (both networks). sigma is not in the paper:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
-  # docs/categorization.md). Frames within sigma of each other are one look.
-  behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15}
-  label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15}
+  # docs/categorization.md). reach (not in the paper): a unit answers 0 beyond 3 sigma.
+  behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15,
+                         reach: 3.0}
+  label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15,
+                      reach: 3.0}
   # Table 1: delta_inc 0.1, delta_dec 0.1
   association: {type: hebbian, delta_inc: 0.1, delta_dec: 0.1}
   # Table 1: W_limit 0.0

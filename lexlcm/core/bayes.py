@@ -1,20 +1,12 @@
 """Behaviour identification by posterior-predictive evidence (plugin ``bayesian_modules``).
 
-The modules are the paper's (section 2.3): a predictor, eqs. (2)-(3), and a planner,
-eqs. (4)-(5). Which module a trial belongs to is decided by evidence instead of the
-gate of eqs. (6)-(7) (``docs/behavior_learning.md`` has the rule and a worked example):
-
-* each module's counts give Dirichlet posteriors of a pair's next state and reward
-  bin, backed off to the module's pooled outcome of the action, and of the state its
-  trials start in; eqs. (2)-(3) are their means;
-* the trials of one look (the learner's visual similarity) are pooled; their evidence
-  for a module is the log predictive probability of their outcomes (:func:`log_marginal`),
-  a behaviour not learnt yet being scored from no counts;
-* the prior is a Chinese restaurant process (``alpha``) times
-  ``exp(look_weight * r)``, r the behaviour categoriser's output for the look;
-* a look is assigned once its posterior odds reach ``decision_log_odds``, and after
-  every trial every look is re-assigned until none moves (revisions, merges);
-* an undecided look is acted on by the plan of largest expected information gain.
+The modules are the paper's (section 2.3): a predictor, eqs. (2)-(3), posterior means
+of Dirichlet counts with back-off, and a planner, eqs. (4)-(5). A look's pooled trials
+go to the module whose counts predict what their kicks did best, under a Chinese
+restaurant process prior times the behaviour categoriser's response; a look waits
+until its odds reach ``decision_log_odds``, every look is re-assigned after every trial
+(revisions, merges), and an undecided look acts by the plan of largest expected
+information gain. ``docs/behavior_learning.md`` has the rule and a worked example.
 """
 
 from __future__ import annotations
@@ -27,20 +19,20 @@ from typing import Any, ClassVar
 import numpy as np
 
 from lexlcm.core.mmrl import (
+    VI_PARAMS,
     BehaviorLearner,
     LearningModule,
     StepInfo,
     TrialResult,
-    check_int,
     check_state,
-    rng_of,
     transition_arrays,
     trial_action_value_errors,
 )
 from lexlcm.errors import CheckpointError
 from lexlcm.plugins import Param
 
-__all__ = ["NEW", "BayesianModules", "PosteriorModule", "backed_off", "log_marginal"]
+__all__ = ["NEW", "BayesianModules", "PosteriorModule", "backed_off", "log_marginal",
+           "soft_bins"]
 
 _TIE = 1e-12
 MAX_SWEEPS = 50  # re-assignment sweeps over the looks after a trial, at most
@@ -91,10 +83,21 @@ def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float) -> float:
     return _log_dm(pooled, data.sum(axis=0)[actions]) + _log_dm(beta, data[used])
 
 
-def _lost(next_counts: np.ndarray) -> np.ndarray:
-    """``(S, A, 2)`` counts of (kept, lost) from next-state counts ``(S, A, S + 1)``."""
-    return np.concatenate([next_counts[:, :, :-1].sum(axis=2, keepdims=True),
-                           next_counts[:, :, -1:]], axis=2)
+def soft_bins(edges: Sequence[float], rewards: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(low, high, w)``: a reward counts ``1 - w`` in bin ``low``, ``w`` in ``high``.
+
+    Bin 0 (below ``edges[0]``: the object did not move) is whole. Bin i >= 1 is centred
+    on the geometric mean of its edges (the open last one: a ratio above its edge), and
+    a reward between two centres is shared linearly in its log: near an edge it counts
+    for both sides, not for whichever it fell on."""
+    r, e = np.asarray(rewards, dtype=np.float64), np.asarray(edges, dtype=np.float64)
+    top = e[-1] * math.sqrt(e[-1] / e[-2]) if len(e) > 1 else e[-1]
+    centres = np.log(np.append(np.sqrt(e[:-1] * e[1:]), top))  # of bins 1 .. len(e)
+    at = np.interp(np.log(np.maximum(r, e[0])), centres, np.arange(1.0, len(e) + 1))
+    at = np.where(r >= e[0], at, 0.0)
+    low = np.floor(at).astype(np.intp)
+    return low, np.minimum(low + 1, len(e)), at - low
 
 
 @dataclass
@@ -117,6 +120,11 @@ class _Counts:
     def of(cls, module: PosteriorModule) -> _Counts:
         return cls(module.transition_counts, module.bin_counts, module.reward_sums,
                    module.start_counts)
+
+    @property
+    def lost(self) -> np.ndarray:
+        """``(S, A, 2)``: kicks that kept the object in view and that lost it."""
+        return np.stack([self.next[:, :, :-1].sum(axis=2), self.next[:, :, -1]], axis=2)
 
     def _arrays(self) -> tuple[np.ndarray, ...]:
         return self.next, self.bins, self.rewards, self.starts
@@ -184,14 +192,14 @@ class BayesianModules(BehaviorLearner):
                        "weight of a behaviour not learnt yet against one trial of a module",
                        low=0.0, low_open=True),
         "look_weight": Param(float, 2.0, "a module's prior is multiplied by exp(look_weight "
-                             "x the behaviour categoriser's output for the look)", low=0.0),
+                             "x r / (1 + |r|)), r the behaviour categoriser's output for "
+                             "the look", low=0.0),
         "decision_log_odds": Param(float, 3.0, "log posterior odds over the runner-up that "
                                    "assign a look to a module, or move it", low=0.0),
         "reward_bins": Param(list, [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2],
-                             "upper edges of the reward bins of the likelihood", item=float),
-        "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
-                              low_open=True),
-        "vi_max_iterations": Param(int, 1000, "value iteration sweep limit", low=1),
+                             "edges of the reward bins of the likelihood (a reward is "
+                             "shared between its two nearest bins)", item=float),
+        **VI_PARAMS,
     }
 
     def __init__(self, *, gamma: float = 0.3, concentration: float = 1.0, alpha: float = 1.0,
@@ -207,10 +215,8 @@ class BayesianModules(BehaviorLearner):
         if not self.reward_bins or any(b <= a for a, b in zip(self.reward_bins,
                                                                self.reward_bins[1:])):
             raise ValueError(f"reward_bins must be increasing and not empty, got {reward_bins!r}")
-        self.n_states = check_int("n_states", n_states, 1)
-        self.n_actions = check_int("n_actions", n_actions, 1)
+        self._context(n_states, n_actions, seed)
         self.n_bins = len(self.reward_bins) + 1
-        self.rng = rng_of(seed)
         self.modules: list[PosteriorModule] = []
         self._trials: list[tuple[int, np.ndarray, ...]] = []  # (look, s, a, r, s' or -1)
         self._trial_counts: list[_Counts] = []
@@ -220,10 +226,6 @@ class BayesianModules(BehaviorLearner):
         self._totals_cache: dict[int, _Counts] = {}
         self.in_trial = False
         self._clear_trial()
-
-    @property
-    def n_modules(self) -> int:
-        return len(self.modules)
 
     @property
     def current_module(self) -> int | None:
@@ -260,7 +262,7 @@ class BayesianModules(BehaviorLearner):
             module = totals[k] - counts if own == k else totals[k]
             r = float(prior[k]) if k < len(prior) else 0.0
             options.append(k)
-            scores.append(math.log(trials_in[k]) + self.look_weight * r
+            scores.append(math.log(trials_in[k]) + self.look_weight * r / (1.0 + abs(r))
                           + self._log_evidence(module, data))
         options.append(own if own is not None and own not in trials_in else NEW)
         scores.append(math.log(self.alpha) + self._log_evidence(None, data))
@@ -270,12 +272,8 @@ class BayesianModules(BehaviorLearner):
     def begin_trial(self, photometric: Sequence[float] = (), look: int | None = None) -> None:
         """Start a trial of look ``look`` (None: a look of its own) with the behaviour
         categoriser's outputs ``photometric`` (eq. 9, one per module) for its first frame."""
-        if self.in_trial:
-            raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
         prior = np.zeros(self.n_modules)
-        values = np.asarray(photometric, dtype=np.float64).reshape(-1)[:self.n_modules]
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f"photometric outputs must be finite, got {values}")
+        values = self._photometric(photometric)
         prior[:len(values)] = values
         self._clear_trial()
         self._look = min([0, *self._looks]) - 1 if look is None else int(look)
@@ -317,11 +315,8 @@ class BayesianModules(BehaviorLearner):
     def end_trial(self, look: int | None = None) -> TrialResult:
         """Store the trial under ``look`` (None: the one at the start), re-assign every
         look, rebuild the modules' counts from the stored trials and re-plan (eq. 4).
-
-        ``module`` is the trial's module or, while its look is undecided, the most
-        probable known one (-1: a behaviour not learnt yet); ``reliability`` is each
-        module's posterior probability for the look.
-        """
+        ``module``: the trial's, or while undecided the likeliest known one (-1: a
+        behaviour not learnt yet); ``reliability``: the modules' posterior for the look."""
         self._require_trial("end_trial")
         self.in_trial = False
         trial = self._running()
@@ -385,7 +380,9 @@ class BayesianModules(BehaviorLearner):
     def _counts_of(self, s, a, r, s2, terminal) -> _Counts:
         c = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
         np.add.at(c.next, (s, a, np.where(terminal, self.n_states, s2)), 1.0)
-        np.add.at(c.bins, (s, a, np.searchsorted(self.reward_bins, r, side="right")), 1.0)
+        low, high, w = soft_bins(self.reward_bins, r)
+        np.add.at(c.bins, (s, a, low), 1.0 - w)
+        np.add.at(c.bins, (s, a, high), w)
         np.add.at(c.rewards, (s, a), r)
         if len(s):
             c.starts[s[0]] += 1.0
@@ -401,15 +398,18 @@ class BayesianModules(BehaviorLearner):
         return self._totals_cache[look]
 
     def _log_evidence(self, module: _Counts | None, data: _Counts) -> float:
-        """Log predictive probability of ``data`` (next states, reward bins, first states)
-        under a module's counts (None: a behaviour not learnt yet)."""
+        """Log predictive probability of ``data`` under a module's counts (None: a
+        behaviour not learnt yet): of each kick's outcome, lost or kept and the reward's
+        bin, and of the state each trial starts in (a ball is always seen round).
+        Where a kept object ends up is the planner's (eq. 2), not evidence: it follows
+        the shape of one object, and two cylinders of other lengths differ in it."""
         if module is None:
             module = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
         kappa = self.concentration
         starts = 0.0
         if data.starts.any():
             starts = _log_dm(module.starts + kappa / self.n_states, data.starts)
-        return (log_marginal(module.next, data.next, kappa)
+        return (log_marginal(module.lost, data.lost, kappa)
                 + log_marginal(module.bins, data.bins, kappa) + starts)
 
     def _regate(self) -> None:
@@ -535,7 +535,7 @@ class BayesianModules(BehaviorLearner):
         """
         mods = [self.modules[m] for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
-        joint = np.stack([backed_off(_lost(m.transition_counts), self.concentration)
+        joint = np.stack([backed_off(_Counts.of(m).lost, self.concentration)
                           [:, :, :, None] * m.bin_hat[:, :, None, :] for m in mods])
         mixture = np.tensordot(w, joint, axes=1)
 
@@ -572,16 +572,13 @@ class BayesianModules(BehaviorLearner):
             "look_modules": [self._module_of.get(g, -1) for g in looks],
             "in_trial": self.in_trial, "running_look": self._look,
             "running_prior": self._prior_now,
-            "running": [list(self._states), list(self._actions), list(self._rewards),
-                        list(self._next_states)],
+            "running": [list(v) for v in (self._states, self._actions, self._rewards,
+                                          self._next_states)],
             "rng_state": self.rng.bit_generator.state,
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
-        if int(d["n_states"]) != self.n_states or int(d["n_actions"]) != self.n_actions:
-            raise CheckpointError(f"checkpoint is for {d['n_states']} states x "
-                                  f"{d['n_actions']} actions, learner has "
-                                  f"{self.n_states} x {self.n_actions}")
+        self._check_sizes(d)
         ends = np.cumsum([0, *(int(v) for v in np.asarray(d["trial_lengths"]))])
         arrays = [np.asarray(d[k]) for k in ("states", "actions", "rewards", "next_states")]
         looks = [int(g) for g in d["looks"]]
@@ -610,11 +607,7 @@ class BayesianModules(BehaviorLearner):
         self.in_trial = bool(d["in_trial"])
         self._look = int(d["running_look"])
         self._prior_now = np.asarray(d["running_prior"], dtype=np.float64)
-        states, actions, rewards, next_states = d["running"]
-        self._states = [int(v) for v in states]
-        self._actions = [int(v) for v in actions]
-        self._rewards = [float(v) for v in rewards]
-        self._next_states = [int(v) for v in next_states]
+        self._load_running(d["running"])
         self.rng.bit_generator.state = d["rng_state"]
         if self.in_trial:
             self._regate()

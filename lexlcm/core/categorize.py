@@ -28,7 +28,7 @@ from lexlcm.core.distance import chi_square_to_many
 from lexlcm.errors import CheckpointError
 from lexlcm.plugins import Param, Plugin
 
-__all__ = ["Categorizer", "AdaptiveNetwork", "NearestNeighbour", "DEFAULT_SIGMA"]
+__all__ = ["DEFAULT_SIGMA", "AdaptiveNetwork", "Categorizer", "NearestNeighbour"]
 
 #: Default width of a unit (not given in the paper). Chi-square distances between
 #: normalised histograms lie in [0, 2] (2 for disjoint supports); with 0.4 a unit
@@ -103,10 +103,11 @@ def _best_category(y: np.ndarray) -> int | None:
     return k if y[k] > 0.0 else None
 
 
-def _unit_response(distances: np.ndarray, sigma: float) -> np.ndarray:
-    # eq. (8): z_j = exp(-1/2 (d(x, m_j) / sigma)^2)
+def _unit_response(distances: np.ndarray, sigma: float, reach: float = math.inf
+                   ) -> np.ndarray:
+    # eq. (8): z_j = exp(-1/2 (d(x, m_j) / sigma)^2), 0 beyond reach * sigma
     scaled = distances / sigma
-    return np.exp(-0.5 * scaled * scaled)
+    return np.where(scaled <= reach, np.exp(-0.5 * scaled * scaled), 0.0)
 
 
 class Categorizer(Plugin):
@@ -270,6 +271,12 @@ class AdaptiveNetwork(Categorizer):
        other categories;
     2. ``w_kj *= alpha`` for every ``k`` and ``j`` (eq. 11), the new unit included.
 
+    A unit is locally reactive: it answers 0 beyond ``reach`` widths (3: below
+    exp(-4.5) = 0.011). Without a reach, an input far from every unit still gets a
+    positive output of order exp(-40) from the nearest unit's category, and when that
+    is its category it counts as a success (step 1) that adds nothing: the network
+    never learns an object unlike everything it has seen.
+
     So a new unit holds ``alpha * w0`` (0.495) after its own step. The other order
     (decay, then update) multiplies every weight and every output by ``1/alpha`` and
     changes no classification (argmax is scale-free), so only output magnitudes
@@ -284,6 +291,7 @@ class AdaptiveNetwork(Categorizer):
         alpha: decay factor of eq. (11).
         w0: weight of a new unit to its category.
         sigma: width of every unit in eq. (8), in chi-square units.
+        reach: a unit answers 0 farther than ``reach * sigma`` from its centre.
         max_units: capacity limit; when a new unit is needed and ``max_units`` exist,
             the unit with the smallest total weight ``sum_k w_kj`` (the most
             forgotten one, ties to the lowest index) is replaced. ``None``: unlimited,
@@ -301,17 +309,22 @@ class AdaptiveNetwork(Categorizer):
         "sigma": Param(float, DEFAULT_SIGMA,
                        "width of a unit in eq. (8), in chi-square units (not in the paper)",
                        low=0.0, low_open=True),
+        "reach": Param(float, 3.0, "a unit answers 0 farther than reach x sigma from its "
+                       "centre (locally reactive units; not in the paper)", low=0.0,
+                       low_open=True),
         "max_units": Param(int, None, "replace the least-weighted unit beyond this many "
                            "units (null: unlimited, as in the paper)", low=1, nullable=True),
     }
 
     def __init__(self, *, beta: float = 1.0, alpha: float = 0.99, w0: float = 0.5,
-                 sigma: float = DEFAULT_SIGMA, max_units: int | None = None, dim: int):
+                 sigma: float = DEFAULT_SIGMA, reach: float = 3.0,
+                 max_units: int | None = None, dim: int):
         super().__init__(dim=dim)
         self.beta = beta
         self.alpha = alpha
         self.w0 = w0
         self.sigma = sigma
+        self.reach = reach
         self.max_units = max_units
         self.check_params()
         self._n_updates = 0
@@ -366,7 +379,7 @@ class AdaptiveNetwork(Categorizer):
         return self._responses(self._check_x(x))
 
     def _responses(self, x: np.ndarray) -> np.ndarray:
-        return _unit_response(self._units.distances(x), self.sigma)  # eqs. (14), (8)
+        return _unit_response(self._units.distances(x), self.sigma, self.reach)  # (14), (8)
 
     def familiarity(self, x: np.ndarray, k: int) -> float:
         k = self._check_k(k)

@@ -286,6 +286,13 @@ def trial_action_value_errors(modules: Sequence[LearningModule], gamma: float, s
     return out
 
 
+#: the value iteration stopping rule of eq. (4), keys of every behaviour plugin
+VI_PARAMS = {
+    "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0, low_open=True),
+    "vi_max_iterations": Param(int, 1000, "value iteration sweep limit", low=1),
+}
+
+
 class BehaviorLearner(Plugin):
     """Base of the behaviour learners (plugin kind ``behavior``).
 
@@ -305,15 +312,42 @@ class BehaviorLearner(Plugin):
 
     plugin_kind: ClassVar[str] = "behavior"
     in_trial: bool = False
+    modules: list[LearningModule]
+
+    def _context(self, n_states: int, n_actions: int, seed: Any) -> None:
+        self.n_states = check_int("n_states", n_states, 1)
+        self.n_actions = check_int("n_actions", n_actions, 1)
+        self.rng = rng_of(seed)
 
     def _require_trial(self, what: str) -> None:
         if not self.in_trial:
             raise RuntimeError(f"{what}() outside a trial: call begin_trial() first")
 
+    def _photometric(self, photometric: Sequence[float]) -> np.ndarray:
+        """The categoriser's outputs, one per module (extra ones dropped), checked."""
+        if self.in_trial:
+            raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
+        y = np.asarray(photometric, dtype=np.float64).reshape(-1)[:self.n_modules]
+        if not np.all(np.isfinite(y)):
+            raise ValueError(f"photometric outputs must be finite, got {y}")
+        return y
+
     @property
     def n_modules(self) -> int:
-        """Number of behaviours learnt so far."""
-        raise NotImplementedError
+        """Number of behaviours (learning modules) learnt so far."""
+        return len(self.modules)
+
+    def _check_sizes(self, d: dict[str, Any]) -> None:
+        if int(d["n_states"]) != self.n_states or int(d["n_actions"]) != self.n_actions:
+            raise CheckpointError(f"checkpoint is for {d['n_states']} states x {d['n_actions']}"
+                                  f" actions, learner has {self.n_states} x {self.n_actions}")
+
+    def _load_running(self, running: Sequence[Sequence]) -> None:
+        """The running trial's states, actions, rewards and next states (-1: lost)."""
+        states, actions, rewards, next_states = running
+        self._states, self._actions = [int(v) for v in states], [int(v) for v in actions]
+        self._rewards = [float(v) for v in rewards]
+        self._next_states = [int(v) for v in next_states]
 
     def begin_trial(self, photometric: Sequence[float] = (), look: int | None = None) -> None:
         raise NotImplementedError
@@ -371,36 +405,24 @@ class MultiModuleRL(BehaviorLearner):
         "epsilon": Param(float, 0.2, "probability of a random action", low=0.0, high=1.0),
         "action_selection": Param(str, "epsilon_greedy", "how the non-random action is chosen",
                                   choices=("epsilon_greedy", "most_discriminative")),
-        "vi_tolerance": Param(float, 1e-10, "value iteration tolerance", low=0.0,
-                              low_open=True),
-        "vi_max_iterations": Param(int, 1000, "value iteration sweep limit", low=1),
+        **VI_PARAMS,
     }
 
     def __init__(self, *, gamma: float = 0.3, dq_threshold: float = 1.0, epsilon: float = 0.2,
                  action_selection: str = "epsilon_greedy", vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
                  seed: int | np.random.Generator):
-        self.gamma = gamma
-        self.dq_threshold = dq_threshold
-        self.epsilon = epsilon
+        self.gamma, self.dq_threshold, self.epsilon = gamma, dq_threshold, epsilon
         self.action_selection = action_selection
-        self.vi_tolerance = vi_tolerance
-        self.vi_max_iterations = vi_max_iterations
+        self.vi_tolerance, self.vi_max_iterations = vi_tolerance, vi_max_iterations
         self.check_params()  # direct construction gets the same checks as build()
-        self.n_states = check_int("n_states", n_states, 1)
-        self.n_actions = check_int("n_actions", n_actions, 1)
-        self.rng = rng_of(seed)
+        self._context(n_states, n_actions, seed)
         self.modules: list[LearningModule] = []
         self.last_module: int | None = None
         self.in_trial = False
         self._clear_trial()
 
     # ------------------------------------------------------------ properties
-    @property
-    def n_modules(self) -> int:
-        """Number of learning modules (behaviours) made so far."""
-        return len(self.modules)
-
     @property
     def current_module(self) -> int | None:
         """The module the gate acts with now (None while there is none)."""
@@ -420,11 +442,7 @@ class MultiModuleRL(BehaviorLearner):
         """Start a trial with the module of the largest positive output of the behaviour
         categoriser for the first frame (section 2.3.1), else the previous trial's
         module; ``look`` is not used by the paper's gate."""
-        if self.in_trial:
-            raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
-        y = np.asarray(photometric, dtype=np.float64).reshape(-1)[:self.n_modules]
-        if not np.all(np.isfinite(y)):
-            raise ValueError(f"photometric outputs must be finite, got {y}")
+        y = self._photometric(photometric)
         self._clear_trial()
         self._suggested = int(np.argmax(y)) if len(y) and y.max() > 0.0 else None
         self._current = self._suggested if self._suggested is not None else self.last_module
@@ -507,10 +525,7 @@ class MultiModuleRL(BehaviorLearner):
 
     # ------------------------------------------------------------ internals
     def _clear_trial(self) -> None:
-        self._states: list[int] = []
-        self._actions: list[int] = []
-        self._rewards: list[float] = []
-        self._next_states: list[int] = []
+        self._states, self._actions, self._rewards, self._next_states = [], [], [], []
         self._suggested: int | None = None
         self._current: int | None = self.last_module
 
@@ -562,28 +577,21 @@ class MultiModuleRL(BehaviorLearner):
             "modules": [mod.state_dict() for mod in self.modules],
             "last_module": self.last_module, "in_trial": self.in_trial,
             "suggested_module": self._suggested, "current_module": self._current,
-            "trial": [list(self._states), list(self._actions), list(self._rewards),
-                      list(self._next_states)],
+            "trial": [list(v) for v in (self._states, self._actions, self._rewards,
+                                        self._next_states)],
             "rng_state": self.rng.bit_generator.state,
         }
 
     def load_state_dict(self, d: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict`; the learner then continues identically."""
-        if int(d["n_states"]) != self.n_states or int(d["n_actions"]) != self.n_actions:
-            raise CheckpointError(f"checkpoint is for {d['n_states']} states x "
-                                  f"{d['n_actions']} actions, learner has "
-                                  f"{self.n_states} x {self.n_actions}")
+        self._check_sizes(d)
         self.modules = []
         for saved in d["modules"]:
             self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
                                                tolerance=self.vi_tolerance,
                                                max_iterations=self.vi_max_iterations))
             self.modules[-1].load_state_dict(saved)
-        states, actions, rewards, next_states = d["trial"]
-        self._states = [int(v) for v in states]
-        self._actions = [int(v) for v in actions]
-        self._rewards = [float(v) for v in rewards]
-        self._next_states = [int(v) for v in next_states]
+        self._load_running(d["trial"])
         self.last_module, self._suggested, self._current = (
             None if v is None else int(v)
             for v in (d["last_module"], d["suggested_module"], d["current_module"]))

@@ -134,7 +134,8 @@ def test_a_new_behaviour_is_scored_by_the_prior_predictive():
 
 def test_crp_prior_and_look_weight_in_the_posterior():
     """Two looks of one module against a new behaviour: log 2 vs log alpha, plus
-    look_weight x the categoriser's response, plus the evidence."""
+    look_weight x r / (1 + |r|) of the categoriser's response r (0.25: 0.2), plus the
+    evidence."""
     learner = make(alpha=0.5, look_weight=2.0)
     trial(learner, 0, [(0, SLIDE)] * 4)
     trial(learner, 1, [(0, SLIDE)] * 4)
@@ -142,7 +143,7 @@ def test_crp_prior_and_look_weight_in_the_posterior():
     learner.begin_trial([0.25], 7)  # a look not stored yet, response 0.25 to module 0
     options, scores = learner.posterior(7)
     assert options == [0, NEW]
-    assert scores[0] == pytest.approx(math.log(2) + 2.0 * 0.25)
+    assert scores[0] == pytest.approx(math.log(2) + 2.0 * 0.2)
     assert scores[1] == pytest.approx(math.log(0.5))
 
 
@@ -186,8 +187,8 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
     trial(learner, 2, [(1, SLIDE)])
     options, scores = learner.posterior(2)
     assert options[0] == 0 and 2 not in [g for g, m in learner._module_of.items() if m == 0]
-    by_hand = math.log(0.025 * (1.25 / 11)           # next state, action level
-                       * (2.25 / 12) * (1 + 2.25 / 12) / 2  # next state, pair level
+    by_hand = math.log(0.95 * (10.5 / 11)            # kept or lost, action level
+                       * (11.5 / 12) * (1 + 11.5 / 12) / 2  # kept or lost, pair level
                        * (0.5 / 10) * (1.5 / 11)          # reward bin, action level
                        * (2.5 / 12) * (1 + 2.5 / 12) / 2  # reward bin, pair level
                        * (1 / 3) / 4 * (4 / 3) / 5)       # first states
@@ -200,7 +201,7 @@ def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
     """A look that looks like B and slides where B and C both slide is first given to
     B (the photometric prior); its next trial rolls where only C rolls, and both its
     trials move to C: B's counts are rebuilt without them, the caller is told."""
-    learner = make(look_weight=4.0)
+    learner = make(look_weight=8.0)  # a response of 1: 8 x 1/2 = 4 nats for B
     for _ in range(4):  # B: slides in states 0 and 1
         trial(learner, 0, [(0, SLIDE), (0, SLIDE), (1, SLIDE), (1, SLIDE)])
     for _ in range(4):  # C: rolls in state 2, slides in state 1
@@ -219,13 +220,13 @@ def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
 
 
 def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_the_rest():
-    """C rolls in state 2 and slides in state 1 and 0. A new look's first trial rolls in
-    state 0, where C slid ten times: a module is made for it. Its later trials are C's
-    behaviour; the look moves to C and the module made for it is removed."""
+    """C rolls in state 2 and slides in state 1 and 0. A new look's first trial rolls
+    twice in state 0, where C slid ten times: a module is made for it. Its later trials
+    are C's behaviour; the look moves to C and the module made for it is removed."""
     learner = make()
     for _ in range(5):
         trial(learner, 0, [(2, ROLL), (1, SLIDE), (0, SLIDE), (0, SLIDE)])
-    first = trial(learner, 1, [(0, ROLL)])
+    first = trial(learner, 1, [(0, ROLL), (0, ROLL)])
     assert first.created and learner.n_modules == 2
     result = None
     for _ in range(6):

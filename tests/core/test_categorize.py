@@ -27,7 +27,9 @@ E2, E18 = math.exp(-2.0), math.exp(-18.0)
 
 
 def small_network(**kw) -> AdaptiveNetwork:
-    return AdaptiveNetwork(sigma=SIGMA, dim=3, **kw)
+    """reach 7: eq. (8) untruncated at the distances above (6 widths at most); the
+    reach has tests of its own."""
+    return AdaptiveNetwork(sigma=SIGMA, dim=3, **{"reach": 7.0, **kw})
 
 
 def naive_chi_square(a, b) -> float:
@@ -125,6 +127,30 @@ def test_adaptive_network_first_unit_then_new_category():
     # z(B) = [e^-18, 1] -> y = [0.49005 e^-18, 0.495]
     np.testing.assert_allclose(net.outputs(B), [0.49005 * E18, 0.495], rtol=1e-12, atol=0)
     assert net.n_updates == 2
+
+
+def test_a_unit_answers_nothing_beyond_its_reach():
+    """z = e^-2 at 2 widths (X from A), 0 at 6 widths (B from A) with reach 3."""
+    net = small_network(reach=3.0)
+    net.train(A, 0)
+    np.testing.assert_allclose(net.outputs(X), [0.495 * E2], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(net.outputs(B), [0.0])
+    assert net.classify(B) is None
+
+
+def test_an_input_far_from_every_unit_gets_a_unit_of_its_own():
+    """B is 6 widths from A's unit, which is category 0's. Untruncated, y_0(B) = 0.495
+    e^-18 > 0 classifies B as 0, so training B as 0 is a success that adds nothing
+    (0.495 e^-18 more weight) and B stays unknown; with reach 3 it is a failure and B
+    gets a unit: y_0(B) = 0.99 * 0.5."""
+    untruncated = small_network()
+    untruncated.train(A, 0)
+    assert untruncated.train(B, 0) is True and untruncated.n_units == 1
+    assert untruncated.outputs(B)[0] < 1e-8
+    net = small_network(reach=3.0)
+    net.train(A, 0)
+    assert net.train(B, 0) is False and net.n_units == 2
+    np.testing.assert_allclose(net.outputs(B), [0.495], rtol=1e-12, atol=0)
 
 
 def test_adaptive_network_success_failure_and_decay_order():

@@ -164,13 +164,14 @@ def test_the_paper_learner_gets_the_first_frames_best_category(config):
     for colour, reward in (("red", 0.2), ("yellow", 2.0), ("red", 0.2), ("yellow", 2.0)):
         outputs = learner.behavior_net.outputs(learner.perception.perceive(
             frame(colour, 0.0)).features)
-        best.append(int(np.argmax(outputs)) if len(outputs) else None)
+        positive = len(outputs) and outputs.max() > 0
+        best.append(int(np.argmax(outputs)) if positive else None)
         suggested.append(kick_trial(learner, colour, reward).suggested_module)
     # red: module 0; yellow's 2.0 is 1.8 from red's 0.2, beyond DQ_threshold: module 1.
-    # The second trial starts with module 0: the only category, however weak its
-    # output for a yellow object (the paper takes the best category).
+    # Yellow is beyond the reach of red's unit: the second trial has no category to
+    # start with; the fourth starts with yellow's.
     assert learner.behavior.n_modules == 2
-    assert suggested == best == [None, 0, 0, 1]
+    assert suggested == best == [None, None, 0, 1]
 
 
 def test_renumbered_behaviours_carry_their_hebbian_rows(config):
