@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from lexlcm import plugins
-from lexlcm.core.bayes import NEW, BayesianModules, backed_off, log_marginal
+from lexlcm.core.bayes import NEW, BayesianModules, backed_off, log_marginal, soft_bins
 
 KICK = 0
 SLIDE, ROLL = 0.1, 2.0
@@ -80,6 +80,44 @@ def test_worked_example_likelihood_ratios_of_a_slide_and_a_roll():
         == pytest.approx(23.67, abs=0.01)
     assert math.exp(log_marginal(a, roll, 1.0) - log_marginal(b, roll, 1.0)) \
         == pytest.approx(1263.1, abs=0.1)
+
+
+def test_a_reward_is_shared_between_its_two_nearest_bins():
+    """Edges 0.05 ... 3.2 (bins 0-7). Centres: bin 5 (0.8-1.6) sqrt(1.28) = 1.1314, bin 6
+    (1.6-3.2) 2.2627, bin 7 (open) 3.2 sqrt(2) = 4.5255, bin 1 (0.05-0.1) 0.0707.
+    1.58: log(1.58 / 1.1314) / log 2 = 0.4819 of bin 6, the rest in bin 5; the edge 1.6
+    halves; 0.0 (did not move) is bin 0 whole; 0.06, below bin 1's centre, is bin 1
+    whole; 10, above the last centre, is bin 7 whole."""
+    edges = [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2]
+    low, high, w = soft_bins(edges, np.array([0.0, 0.06, 1.58, 1.6, 10.0]))
+    np.testing.assert_array_equal(low, [0, 1, 5, 5, 7])
+    np.testing.assert_array_equal(high, [1, 2, 6, 6, 7])
+    np.testing.assert_allclose(w, [0.0, 0.0, math.log(1.58 / math.sqrt(1.28)) / math.log(2),
+                                   0.5, 0.0], atol=1e-12)
+    assert w[2] == pytest.approx(0.4819, abs=1e-4)
+    learner = BayesianModules(n_states=1, n_actions=1, seed=0, reward_bins=edges)
+    counts = learner._counts_of(np.array([0, 0]), np.array([0, 0]), np.array([1.58, 1.6]),
+                                np.array([0, 0]), np.array([True, True]))
+    np.testing.assert_allclose(counts.bins[0, 0], [0, 0, 0, 0, 0, 1.0181, 0.9819, 0],
+                               atol=1e-4)
+
+
+def test_where_a_kept_object_ends_up_is_not_evidence():
+    """Two modules whose slides from state 0 end in state 1 and in state 2, the same
+    rewards: a look whose slides end in state 1 is explained equally by both; one
+    whose kick loses the object is not."""
+    learner = BayesianModules(n_states=3, n_actions=1, seed=0, reward_bins=[1.0])
+
+    def counts(next_states):
+        s = np.zeros(len(next_states), dtype=np.int64)
+        s2 = np.asarray(next_states)
+        return learner._counts_of(s, s, np.full(len(s), 0.1), np.where(s2 < 0, 0, s2), s2 < 0)
+
+    to_1, to_2 = counts([1] * 6), counts([2] * 6)
+    look = counts([1, 1])
+    assert learner._log_evidence(to_1, look) == pytest.approx(learner._log_evidence(to_2, look))
+    lost = counts([-1])
+    assert learner._log_evidence(to_1, lost) < learner._log_evidence(None, lost)
 
 
 def test_log_marginal_is_the_product_of_sequential_predictives_in_any_order():
