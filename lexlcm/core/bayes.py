@@ -273,7 +273,7 @@ class BayesianModules(BehaviorLearner):
         """Start a trial of look ``look`` (None: a look of its own) with the behaviour
         categoriser's outputs ``photometric`` (eq. 9, one per module) for its first frame."""
         prior = np.zeros(self.n_modules)
-        values = self._photometric(photometric)
+        values = self._begin_outputs(photometric)
         prior[:len(values)] = values
         self._clear_trial()
         self._look = min([0, *self._looks]) - 1 if look is None else int(look)

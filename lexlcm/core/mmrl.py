@@ -323,8 +323,8 @@ class BehaviorLearner(Plugin):
         if not self.in_trial:
             raise RuntimeError(f"{what}() outside a trial: call begin_trial() first")
 
-    def _photometric(self, photometric: Sequence[float]) -> np.ndarray:
-        """The categoriser's outputs, one per module (extra ones dropped), checked."""
+    def _begin_outputs(self, photometric: Sequence[float]) -> np.ndarray:
+        """begin_trial's checks (no trial running); the outputs, one per module, finite."""
         if self.in_trial:
             raise RuntimeError("begin_trial() while a trial is running: call end_trial() first")
         y = np.asarray(photometric, dtype=np.float64).reshape(-1)[:self.n_modules]
@@ -442,7 +442,7 @@ class MultiModuleRL(BehaviorLearner):
         """Start a trial with the module of the largest positive output of the behaviour
         categoriser for the first frame (section 2.3.1), else the previous trial's
         module; ``look`` is not used by the paper's gate."""
-        y = self._photometric(photometric)
+        y = self._begin_outputs(photometric)
         self._clear_trial()
         self._suggested = int(np.argmax(y)) if len(y) and y.max() > 0.0 else None
         self._current = self._suggested if self._suggested is not None else self.last_module
