@@ -59,7 +59,7 @@ LEARNER_PARAMS: dict[str, Param] = {
                                  low=1),
     "same_look": Param(float, 0.05, "two trials have one look (one object, for the behaviour "
                        "learner) when a frame of one lies within this chi-square distance "
-                       "(eq. 14) of a frame of the other", low=0.0),
+                       "(eq. 14) of a frame of the other, directly or through other trials", low=0.0),
 }
 
 EXPERIMENT_PARAMS: dict[str, Param] = {

@@ -135,9 +135,6 @@ class _Counts:
     def __sub__(self, other: _Counts) -> _Counts:
         return _Counts(*(a - b for a, b in zip(self._arrays(), other._arrays())))
 
-    def same(self, other: _Counts) -> bool:
-        return all(np.array_equal(a, b) for a, b in zip(self._arrays(), other._arrays()))
-
 
 class PosteriorModule(LearningModule):
     """A learning module whose eqs. (2)-(3) are posterior means with back-off; it also
@@ -227,11 +224,6 @@ class BayesianModules(BehaviorLearner):
         self.in_trial = False
         self._clear_trial()
 
-    @property
-    def current_module(self) -> int | None:
-        """The module acted with in the running trial (None: none)."""
-        return self._acting
-
     def trial_modules(self) -> list[int]:
         """The module of every stored trial now (-1: its look is undecided)."""
         return [self._module_of.get(t[0], -1) for t in self._trials]
@@ -300,21 +292,16 @@ class BayesianModules(BehaviorLearner):
     def observe(self, state: int, action: int, reward: float, next_state: int,
                 terminal: bool) -> StepInfo:
         """Record one transition and update the look's posterior."""
-        self._require_trial("observe")
-        s, a, r, s2, term = transition_arrays(self.n_states, self.n_actions, [state], [action],
-                                              [reward], [next_state], [terminal])
-        self._states.append(int(s[0]))
-        self._actions.append(int(a[0]))
-        self._rewards.append(float(r[0]))
-        self._next_states.append(-1 if term[0] else int(s2[0]))
+        self._record(state, action, reward, next_state, terminal)
         self._regate()
         errors = trial_action_value_errors(self.modules, self.gamma, *self._running())
         return StepInfo(action_value_error=errors, reliability=self._probabilities,
                         module=self._acting)
 
-    def end_trial(self, look: int | None = None) -> TrialResult:
-        """Store the trial under ``look`` (None: the one at the start), re-assign every
-        look, rebuild the modules' counts from the stored trials and re-plan (eq. 4).
+    def end_trial(self, look: int | None = None, same: Sequence[int] = ()) -> TrialResult:
+        """Store the trial under ``look`` (None: the one at the start), join the looks
+        ``same`` into it, re-assign every look, rebuild the modules' counts from the
+        stored trials and re-plan (eq. 4).
         ``module``: the trial's, or while undecided the likeliest known one (-1: a
         behaviour not learnt yet); ``reliability``: the modules' posterior for the look."""
         self._require_trial("end_trial")
@@ -323,20 +310,18 @@ class BayesianModules(BehaviorLearner):
         errors = trial_action_value_errors(self.modules, self.gamma, *trial)
         if not self._states:
             self._clear_trial()
-            return TrialResult(module=-1, created=False,
-                               reliability=np.full(self.n_modules, np.nan),
-                               action_value_error=errors, n_transitions=0)
+            return TrialResult(-1, False, np.full(self.n_modules, np.nan), errors, 0)
         look = self._look if look is None else int(look)
-        if look not in self._looks:
-            self._looks[look] = []
-            self._look_prior[look] = self._prior_now
+        self._look_prior.setdefault(look, self._prior_now)
+        self._looks.setdefault(look, [])
         before = self.trial_modules()
+        self._join(look, [int(g) for g in same if int(g) != look and int(g) in self._looks])
         self._looks[look].append(len(self._trials))
         self._trials.append((look, *trial[:3], np.asarray(self._next_states, dtype=np.int64)))
         self._trial_counts.append(self._counts_of(*trial))
         self._totals_cache.pop(look, None)
         old = self.n_modules
-        renumber, made = self._reassign()
+        renumber, made = self._reassign(before)
         for g, out in (self._look_prior.items() if renumber is not None else ()):
             self._look_prior[g] = np.zeros(self.n_modules)  # a look's prior follows
             for k, j in ((k, j) for k, j in enumerate(renumber[:len(out)]) if j >= 0):
@@ -347,9 +332,8 @@ class BayesianModules(BehaviorLearner):
         likeliest = options[int(np.argmax(scores))]
         module = after[-1] if after[-1] >= 0 or likeliest == NEW else likeliest
         shown = np.full(self.n_modules, np.nan)  # Fig. 11: errors with Q before the trial
-        for k in range(old):
-            new = k if renumber is None else renumber[k]
-            if new >= 0 and np.isnan(shown[new]):
+        for k, new in enumerate(range(old) if renumber is None else renumber):
+            if new >= 0:
                 shown[new] = errors[k]
         for k in made:  # a module made now: its error after learning the trial
             shown[k] = trial_action_value_errors([self.modules[k]], self.gamma, *trial)[0]
@@ -361,6 +345,20 @@ class BayesianModules(BehaviorLearner):
                            renumber=renumber)
 
     # --------------------------------------------------------------- internals
+    def _join(self, look: int, others: list[int]) -> None:
+        """Looks ``others`` become ``look``, which keeps its first-seen prior and the
+        module its parts were assigned to (none when they were assigned to two)."""
+        modules = {self._module_of.pop(g) for g in [look, *others] if g in self._module_of}
+        for g in others:
+            for t in self._looks.pop(g):
+                self._trials[t] = (look, *self._trials[t][1:])
+                self._looks[look].append(t)
+            del self._look_prior[g]
+            self._totals_cache.pop(g, None)
+        self._looks[look].sort()  # end_trial drops the look's cached total
+        if len(modules) == 1:
+            self._module_of[look] = modules.pop()
+
     def _clear_trial(self) -> None:
         self._states, self._actions, self._rewards, self._next_states = [], [], [], []
         self._look = -1
@@ -378,7 +376,7 @@ class BayesianModules(BehaviorLearner):
                 np.asarray(self._rewards, dtype=np.float64), np.where(s2 < 0, 0, s2), s2 < 0)
 
     def _counts_of(self, s, a, r, s2, terminal) -> _Counts:
-        c = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+        c = self._zeros()
         np.add.at(c.next, (s, a, np.where(terminal, self.n_states, s2)), 1.0)
         low, high, w = soft_bins(self.reward_bins, r)
         np.add.at(c.bins, (s, a, low), 1.0 - w)
@@ -388,14 +386,22 @@ class BayesianModules(BehaviorLearner):
             c.starts[s[0]] += 1.0
         return c
 
+    def _zeros(self) -> _Counts:
+        return _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+
     def _look_total(self, look: int) -> _Counts:
         """The counts of a look's stored trials (cached)."""
         if look not in self._totals_cache:
-            total = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
-            for t in self._looks.get(look, []):
-                total = total + self._trial_counts[t]
-            self._totals_cache[look] = total
+            trials = self._looks.get(look, ())
+            self._totals_cache[look] = sum((self._trial_counts[t] for t in trials), self._zeros())
         return self._totals_cache[look]
+
+    def _totals(self, label: dict[int, int], n: int) -> dict[int, _Counts]:
+        """Modules 0..n-1's counts: those of the looks ``label`` assigns to them."""
+        totals = {k: self._zeros() for k in range(n)}
+        for look, k in label.items():
+            totals[k] = totals[k] + self._look_total(look)
+        return totals
 
     def _log_evidence(self, module: _Counts | None, data: _Counts) -> float:
         """Log predictive probability of ``data`` under a module's counts (None: a
@@ -403,8 +409,7 @@ class BayesianModules(BehaviorLearner):
         bin, and of the state each trial starts in (a ball is always seen round).
         Where a kept object ends up is the planner's (eq. 2), not evidence: it follows
         the shape of one object, and two cylinders of other lengths differ in it."""
-        if module is None:
-            module = _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+        module = self._zeros() if module is None else module
         kappa = self.concentration
         starts = 0.0
         if data.starts.any():
@@ -452,24 +457,17 @@ class BayesianModules(BehaviorLearner):
     def _spread(self, options: list[int], scores: np.ndarray) -> np.ndarray:
         """``(M,)`` posterior probabilities of the modules among ``options`` (nan: not one)."""
         p = np.exp(scores - scores.max())
-        out = np.full(self.n_modules, np.nan)
-        for m, v in zip(options, p / p.sum()):
-            if m != NEW:
-                out[m] = v
+        out, known = np.full(self.n_modules, np.nan), [i for i, m in enumerate(options) if m != NEW]
+        out[[options[i] for i in known]] = (p / p.sum())[known]
         return out
 
-    def _reassign(self) -> tuple[list[int] | None, list[int]]:
-        """Re-assign every look given the others until none moves; rebuild the modules.
-
-        Returns the old-to-new module index map when modules were removed or renumbered
-        (-1: removed; None when none was) and the indices of the modules made.
-        """
+    def _reassign(self, before: list[int]) -> tuple[list[int] | None, list[int]]:
+        """Re-assign every look given the others until none moves; rebuild the modules
+        (``before``: each earlier trial's module, -1: none, for the renumbering). Returns
+        the old-to-new module map (-1: removed; None: unchanged) and the modules made."""
         label = dict(self._module_of)
         old = self.n_modules
-        totals = {k: _Counts.of(m) for k, m in enumerate(self.modules)}
-        newest = self._trials[-1][0]
-        if newest in label:  # the newest trial's look's module has not counted it yet
-            totals[label[newest]] = totals[label[newest]] + self._trial_counts[-1]
+        totals = self._totals(label, old)
         fresh = old
         for _ in range(MAX_SWEEPS):
             moved = False
@@ -488,40 +486,38 @@ class BayesianModules(BehaviorLearner):
                     del label[look]
                 if target is not None:
                     label[look] = target
-                    totals[target] = totals.get(target, _Counts.zeros(
-                        self.n_states, self.n_actions, self.n_bins)) + counts
+                    totals[target] = totals.get(target, self._zeros()) + counts
             if not moved:
                 break
         # a final module keeps the old index it shares the most trials with
         shared: dict[tuple[int, int], int] = {}
         for look, k in label.items():
-            if look in self._module_of:
-                key = (k, self._module_of[look])
-                shared[key] = shared.get(key, 0) + len(self._looks[look])
+            for key in ((k, before[t]) for t in self._looks[look]
+                        if t < len(before) and before[t] >= 0):
+                shared[key] = shared.get(key, 0) + 1
         heir: dict[int, int] = {}
         for (k, old_index), _ in sorted(shared.items(), key=lambda kv: (-kv[1], kv[0][1])):
             if k not in heir and old_index not in heir.values():
                 heir[k] = old_index
         used = sorted(set(label.values()), key=lambda k: (k not in heir, heir.get(k, 0), k))
-        self._install(label, totals, used, [heir.get(k) for k in used])
+        self._install(label, totals, used)
         label_of_old = {old_index: k for k, old_index in heir.items()}
         renumber = [used.index(label_of_old[i]) if i in label_of_old else -1
                     for i in range(old)]
         made = [i for i, k in enumerate(used) if k not in heir]
         return (None if renumber == list(range(old)) else renumber), made
 
-    def _install(self, label: dict[int, int], totals: dict[int, _Counts], used: list[int],
-                 reuse: list[int | None]) -> None:
-        """Modules ``used`` (labels, in their new order) with their ``totals``, reusing
-        the old module ``reuse[i]`` where given; looks relabelled to the new indices."""
+    def _install(self, label: dict[int, int], totals: dict[int, _Counts], used: list[int]
+                 ) -> None:
+        """Modules ``used`` (labels, in their new order) with their ``totals``, planned
+        (eq. 4); looks relabelled to the new indices."""
         self._module_of = {g: used.index(k) for g, k in label.items()}
-        self.modules = [self.modules[r] if r is not None else PosteriorModule(
+        self.modules = [PosteriorModule(
             self.n_states, self.n_actions, self.n_bins, gamma=self.gamma,
             concentration=self.concentration, tolerance=self.vi_tolerance,
-            max_iterations=self.vi_max_iterations) for r in reuse]
-        for k, r, module in zip(used, reuse, self.modules):
-            if r is None or not totals[k].same(_Counts.of(module)):
-                module.set_counts(totals[k])
+            max_iterations=self.vi_max_iterations) for _ in used]
+        for k, module in zip(used, self.modules):
+            module.set_counts(totals[k])
 
     def identification_values(self, candidates: Sequence[int], weights: np.ndarray
                               ) -> np.ndarray:
@@ -599,11 +595,7 @@ class BayesianModules(BehaviorLearner):
         if sorted(set(label.values())) != list(range(n)):
             raise CheckpointError(f"checkpoint assigns looks to modules "
                                   f"{sorted(set(label.values()))}, expected 0..{n - 1}")
-        totals = {k: sum((self._look_total(g) for g, m in label.items() if m == k),
-                         _Counts.zeros(self.n_states, self.n_actions, self.n_bins))
-                  for k in range(n)}
-        self.modules = []
-        self._install(label, totals, list(range(n)), [None] * n)
+        self._install(label, self._totals(label, n), list(range(n)))
         self.in_trial = bool(d["in_trial"])
         self._look = int(d["running_look"])
         self._prior_now = np.asarray(d["running_prior"], dtype=np.float64)

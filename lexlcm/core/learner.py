@@ -32,11 +32,11 @@ assigned to (the identification of A labels the photometric features). A
 behaviour learner that revises earlier assignments (``bayesian_modules``) gets the
 categoriser rebuilt from every stored frame under its trial's module now.
 
-Looks: the learner tells the behaviour learner which trials look alike. A trial
-has the look of the stored trial with a frame nearest to one of its frames, if that
-chi-square distance (eq. 14) is at most ``same_look`` (views of one object lie closer
-than that, different objects farther: docs/behavior_learning.md), else a look of its
-own.
+Looks: the learner tells the behaviour learner which trials look alike. Two trials
+have one look when a frame of one lies within ``same_look`` (chi-square, eq. 14) of a
+frame of the other, directly or through other trials (views of one object lie closer
+than that, different objects farther: docs/behavior_learning.md). A trial near no
+stored trial has a look of its own; a trial near several looks joins them.
 When the Hebbian network (D) learns: with ``learn_on: label`` (default) when
 the caregiver gives a word, between the label just taught and the behaviour
 that the behaviour categoriser selects for the same frame; with ``learn_on:
@@ -207,15 +207,15 @@ class Learner:
         """Assign the trial to a module (A), re-plan, and train the behaviour net (B)."""
         if not self.in_trial:
             raise RuntimeError("end_trial() outside a trial")
-        look = self._look_of(self._trial_features) if self._trial_features else None
-        if look is None:
-            look = 1 + max((g for _, g in self._trial_store), default=-1)
+        near = self._looks_near(self._trial_features) if self._trial_features else []
+        look = near[0] if near else 1 + max((g for _, g in self._trial_store), default=-1)
         suggested = getattr(self.behavior, "suggested_module", None)
-        result = self.behavior.end_trial(look)
+        result = self.behavior.end_trial(look, near[1:])
         module = int(result.module)
         if result.n_transitions:
             frames = (np.stack(self._trial_features) if self._trial_features
                       else np.zeros((0, self.features.dim)))
+            self._trial_store = [(f, look if g in near else g) for f, g in self._trial_store]
             self._trial_store.append((frames, look))
         if result.renumber is not None:
             self._renumber_behaviors(result.renumber)
@@ -253,6 +253,17 @@ class Learner:
                 if d <= best_d:
                     best, best_d = look, d
         return best
+
+    def _looks_near(self, frames: list[np.ndarray]) -> list[int]:
+        """The looks, oldest first, of the stored trials with a frame within
+        ``same_look`` of one of ``frames`` (chi-square, eq. 14): one object, so a trial
+        near several looks joins them into the oldest."""
+        near: set[int] = set()
+        for stored, look in self._trial_store:
+            if look not in near and len(stored) and min(
+                    float(chi_square_to_many(x, stored).min()) for x in frames) <= self.same_look:
+                near.add(look)
+        return sorted(near)
 
     def _renumber_behaviors(self, renumber: list[int]) -> None:
         """Carry the Hebbian weights of the behaviours the behaviour learner kept over

@@ -300,12 +300,13 @@ class BehaviorLearner(Plugin):
 
         begin_trial(photometric, look)   # before the first action
         repeat: a = select_action(s); <act>; observe(s, a, r, s_next, terminal)
-        result = end_trial(look)         # learning happens here
+        result = end_trial(look, same)   # learning happens here
 
     ``photometric`` are the behaviour categoriser's outputs (eq. 9) for the first
     frame, one per module; ``look`` is the caller's id of what the object looks like
     (trials of one look are one object), at the start from the first frame and at
-    the end from all the trial's frames. ``state_dict`` / ``load_state_dict`` may be
+    the end from all the trial's frames, which may show earlier looks ``same`` to be
+    the same object: they become ``look``. ``state_dict`` / ``load_state_dict`` may be
     called between trials or within a trial (between ``observe`` and the next
     ``select_action``).
     """
@@ -342,6 +343,17 @@ class BehaviorLearner(Plugin):
             raise CheckpointError(f"checkpoint is for {d['n_states']} states x {d['n_actions']}"
                                   f" actions, learner has {self.n_states} x {self.n_actions}")
 
+    def _record(self, state: int, action: int, reward: float, next_state: int,
+                terminal: bool) -> None:
+        """observe's checks (a trial running, in range); the transition appended."""
+        self._require_trial("observe")
+        s, a, r, s2, term = transition_arrays(self.n_states, self.n_actions, [state], [action],
+                                              [reward], [next_state], [terminal])
+        self._states.append(int(s[0]))
+        self._actions.append(int(a[0]))
+        self._rewards.append(float(r[0]))
+        self._next_states.append(-1 if term[0] else int(s2[0]))
+
     def _load_running(self, running: Sequence[Sequence]) -> None:
         """The running trial's states, actions, rewards and next states (-1: lost)."""
         states, actions, rewards, next_states = running
@@ -359,7 +371,7 @@ class BehaviorLearner(Plugin):
                 terminal: bool) -> StepInfo:
         raise NotImplementedError
 
-    def end_trial(self, look: int | None = None) -> TrialResult:
+    def end_trial(self, look: int | None = None, same: Sequence[int] = ()) -> TrialResult:
         raise NotImplementedError
 
     def trial_modules(self) -> list[int]:
@@ -471,20 +483,14 @@ class MultiModuleRL(BehaviorLearner):
             next_state: s_{t+1}; ignored (may be -1) when ``terminal``.
             terminal: the object was lost (absorbing terminal, value 0).
         """
-        self._require_trial("observe")
-        s, a, r, s2, term = transition_arrays(self.n_states, self.n_actions, [state], [action],
-                                              [reward], [next_state], [terminal])
-        self._states.append(int(s[0]))
-        self._actions.append(int(a[0]))
-        self._rewards.append(float(r[0]))
-        self._next_states.append(-1 if term[0] else int(s2[0]))
+        self._record(state, action, reward, next_state, terminal)
         errors = self._trial_errors()
         reliability = self.dq_threshold - errors
         self._current = self._gate(reliability, self._current)
         return StepInfo(action_value_error=errors, reliability=reliability,
                         module=self._current)
 
-    def end_trial(self, look: int | None = None) -> TrialResult:
+    def end_trial(self, look: int | None = None, same: Sequence[int] = ()) -> TrialResult:
         """Assign the trial to the most reliable module, or to a new one when every
         reliability is below zero; learn its transitions and re-plan (eq. 4).
 

@@ -278,6 +278,50 @@ def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_th
     assert all(len(p) == 1 for p in learner._look_prior.values())
 
 
+def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence():
+    """A rolls in state 0, B slides in states 0 and 1. Look 2 rolls three times in
+    state 2 and looks like A (to A by the prior's nat over the lead of 2.25); look 3
+    slides there and looks like B (to B). A trial that rolls and slides in state 2
+    shows them to be one object: the three trials are scored together, fit neither A
+    (all rolls) nor B (all slides), and move, as one look, to a module of their own; A
+    and B are rebuilt without them."""
+    learner = make()
+    for _ in range(4):
+        trial(learner, 0, [(0, ROLL)] * 3)
+    for _ in range(4):
+        trial(learner, 1, [(0, SLIDE), (1, SLIDE)])
+    a = trial(learner, 2, [(2, ROLL)] * 3, photometric=[1.0, 0.0])
+    b = trial(learner, 3, [(2, SLIDE)] * 3, photometric=[0.0, 1.0])
+    assert (a.module, a.decided, b.module, b.decided) == (0, True, 1, True)
+    learner.begin_trial((), 2)
+    learner.observe(2, KICK, ROLL, 2, False)
+    learner.observe(2, KICK, SLIDE, 2, False)
+    joined = learner.end_trial(2, [3])
+    assert sorted(learner._looks) == [0, 1, 2]
+    assert [t[0] for t in learner._trials[8:]] == [2, 2, 2]
+    assert (joined.module, joined.created, joined.decided, joined.revised) == (2, True, True, True)
+    assert learner.trial_modules() == [0] * 4 + [1] * 4 + [2] * 3
+    assert learner.modules[0].transition_counts[2].sum() == 0
+    assert learner.modules[1].transition_counts[2].sum() == 0
+    assert learner.modules[2].transition_counts[2, KICK, 2] == 8
+
+
+def test_looks_of_one_module_joined_keep_it():
+    learner = make()
+    for _ in range(3):
+        trial(learner, 0, [(0, ROLL)] * 3)
+    for _ in range(3):
+        trial(learner, 1, [(0, SLIDE)] * 3)
+    trial(learner, 2, [(0, ROLL)] * 3)
+    trial(learner, 3, [(0, ROLL)] * 3)
+    assert learner.trial_modules()[-2:] == [0, 0]
+    learner.begin_trial((), 3)
+    learner.observe(0, KICK, ROLL, 0, False)
+    joined = learner.end_trial(3, [2])
+    assert (joined.module, joined.revised) == (0, False)
+    assert sorted(learner._looks) == [0, 1, 3] and learner._looks[3] == [6, 7, 8]
+
+
 def test_an_undecided_look_waits_and_teaches_no_module():
     """Two modules that predict the look's one transition equally: it waits."""
     learner = make()

@@ -156,6 +156,21 @@ def test_a_trial_without_the_object_in_view_has_a_look_of_its_own(config):
     assert kick_trial(learner, "red", 0.3).look == 0
 
 
+def test_a_trial_near_two_looks_joins_them(config):
+    """Red and blue are two looks until a trial sees both (one object, two faces): it
+    joins them into the older, for the learner's store and the behaviour learner."""
+    learner = Learner(config, seed=0)
+    assert kick_trial(learner, "red", 0.3).look == 0
+    assert kick_trial(learner, "blue", 0.3).look == 1
+    learner.begin_trial(frame("red", 0.0))
+    learner.observe_step(0, 0.3, frame("blue", 0.0), False)
+    learner.observe_step(0, 0.3, None, True)
+    assert learner.end_trial().look == 0
+    assert kick_trial(learner, "blue", 0.3).look == 0
+    assert [g for _, g in learner._trial_store] == [0, 0, 0, 0]
+    assert learner.behavior.state_dict()["trial_looks"].tolist() == [0, 0, 0, 0]
+
+
 def test_the_paper_learner_gets_the_first_frames_best_category(config):
     """With ``multi_module_rl`` the behaviour categoriser's outputs for the first frame
     pick the module the trial starts with (section 2.3.1)."""
