@@ -41,17 +41,11 @@ NEW = -1  # the option "a behaviour not learnt yet"
 _lgamma = np.vectorize(math.lgamma, otypes=[float])
 
 
-def _pool(counts: np.ndarray, kappa: float) -> np.ndarray:
-    """``(A, K)``: ``(sum_s N[s,a,k] + kappa / K) / (sum_s n[s,a] + kappa)``."""
-    pooled = counts.sum(axis=0)
-    return (pooled + kappa / counts.shape[2]) / (pooled.sum(axis=1, keepdims=True) + kappa)
-
-
 def backed_off(counts: np.ndarray, kappa: float) -> np.ndarray:
     """Posterior means ``(S, A, K)`` of ``counts`` ``(S, A, K)``:
-    ``(N[s,a,k] + kappa pool[a,k]) / (n[s,a] + kappa)``, a pair tried seldom or never
-    predicting what the action usually does for this behaviour."""
-    return (counts + kappa * _pool(counts, kappa)[None]) / (
+    ``(N[s,a,k] + kappa base[a,k]) / (n[s,a] + kappa)`` (:func:`_base`), a pair tried
+    seldom or never predicting what the action does in the behaviour's other states."""
+    return (counts + kappa * _base(counts, kappa)[None]) / (
         counts.sum(axis=2, keepdims=True) + kappa)
 
 
@@ -63,24 +57,29 @@ def _log_dm(beta: np.ndarray, c: np.ndarray) -> float:
                  - np.sum(_lgamma(b + n)) + np.sum(_lgamma(b)))
 
 
-def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float) -> float:
+def _base(counts: np.ndarray, kappa: float, top: np.ndarray | None = None) -> np.ndarray:
+    """``(A, K)``: ``(T[a,k] + kappa top[a,k]) / (sum_k T[a,k] + kappa)``, ``T[a, k]``
+    the number of states (first axis of ``counts``) in which outcome k of action a was
+    seen, a fractional count as that fraction of one; ``top`` uniform by default."""
+    t = np.minimum(counts, 1.0).sum(axis=0)
+    top = np.full(t.shape, 1.0 / t.shape[1]) if top is None else top
+    return (t + kappa * top) / (t.sum(axis=1, keepdims=True) + kappa)
+
+
+def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float,
+                 top: np.ndarray | None = None) -> float:
     """Log predictive probability of the outcome counts ``data`` ``(S, A, K)`` under a
     module with counts ``prior`` ``(S, A, K)`` (zeros: a behaviour not learnt yet).
 
-    Two levels, each a Dirichlet-multinomial: the data's outcomes of each action pooled
-    over states, under the module's pooled outcomes of the action plus ``kappa / K``
-    (a behaviour not learnt yet pays here, once per action, for learning what the
-    action does); and each pair's outcomes under ``prior[s, a] + kappa pool[a]``, the
-    pool over the module's counts and the data together (how far each pair departs
-    from what the action does).
-    """
-    used = data.sum(axis=2) > 0
-    if not used.any():
-        return 0.0
-    actions = data.sum(axis=(0, 2)) > 0
-    pooled = (prior.sum(axis=0) + kappa / prior.shape[2])[actions]
-    beta = (prior + kappa * _pool(prior + data, kappa)[None])[used]
-    return _log_dm(pooled, data.sum(axis=0)[actions]) + _log_dm(beta, data[used])
+    The pairs in turn, each a Dirichlet-multinomial under ``prior[s, a] + kappa base[a]``
+    (:func:`_base` of the prior and the pairs before, backed off to ``top``, what the
+    action does for behaviours in general): a behaviour not learnt yet pays for learning
+    what an action does in its first pair and predicts it in the next."""
+    seen, total = prior.copy(), 0.0
+    for s, a in zip(*np.nonzero(data.sum(axis=2) > 0)):
+        total += _log_dm(prior[s, a] + kappa * _base(seen, kappa, top)[a], data[s, a])
+        seen[s, a] += data[s, a]
+    return total
 
 
 def soft_bins(edges: Sequence[float], rewards: np.ndarray
@@ -183,8 +182,9 @@ class BayesianModules(BehaviorLearner):
         "gamma": Param(float, 0.3, "decay factor of eq. (1) and of the identification plan",
                        low=0.0, high=1.0, low_open=True, high_open=True),
         "concentration": Param(float, 1.0, "strength of the back-off of a pair's outcome "
-                               "to the module's pooled outcome of the action, and of that "
-                               "to uniform", low=0.0, low_open=True),
+                               "to what the action does in the module's other states, and "
+                               "of that to what it does for behaviours in general",
+                               low=0.0, low_open=True),
         "alpha": Param(float, 1.0, "Chinese restaurant process concentration: the prior "
                        "weight of a behaviour not learnt yet against one trial of a module",
                        low=0.0, low_open=True),
@@ -249,16 +249,15 @@ class BayesianModules(BehaviorLearner):
         for g, k in label.items():
             if g != look:
                 trials_in[k] = trials_in.get(k, 0) + len(self._looks[g])
-        options, scores = [], []
-        for k in sorted(trials_in):
-            module = totals[k] - counts if own == k else totals[k]
-            r = float(prior[k]) if k < len(prior) else 0.0
-            options.append(k)
-            scores.append(math.log(trials_in[k]) + self.look_weight * r / (1.0 + abs(r))
-                          + self._log_evidence(module, data))
-        options.append(own if own is not None and own not in trials_in else NEW)
-        scores.append(math.log(self.alpha) + self._log_evidence(None, data))
-        return options, np.asarray(scores)
+        modules = {k: totals[k] - counts if own == k else totals[k] for k in sorted(trials_in)}
+        tops = [self._top([m.lost for m in modules.values()]),
+                self._top([m.bins for m in modules.values()])]
+        r = np.append(prior, np.zeros(max(0, max(modules, default=-1) + 1 - len(prior))))
+        scores = [math.log(trials_in[k]) + self.look_weight * r[k] / (1.0 + abs(r[k]))
+                  + self._log_evidence(m, data, tops) for k, m in modules.items()]
+        scores.append(math.log(self.alpha) + self._log_evidence(None, data, tops))
+        return [*modules, own if own is not None and own not in trials_in else NEW], \
+            np.asarray(scores)
 
     # ------------------------------------------------------------------ trials
     def begin_trial(self, photometric: Sequence[float] = (), look: int | None = None) -> None:
@@ -403,19 +402,23 @@ class BayesianModules(BehaviorLearner):
             totals[k] = totals[k] + self._look_total(look)
         return totals
 
-    def _log_evidence(self, module: _Counts | None, data: _Counts) -> float:
+    def _top(self, modules: list[np.ndarray]) -> np.ndarray | None:
+        """What an action does for behaviours in general: :func:`_base` over the counts
+        ``(S, A, K)`` of ``modules``, a module's states counted as one (None: none)."""
+        return _base(np.stack([np.minimum(c, 1.0).sum(axis=0) for c in modules]),
+                     self.concentration) if modules else None
+
+    def _log_evidence(self, module: _Counts | None, data: _Counts,
+                      tops: Sequence[np.ndarray | None] = (None, None)) -> float:
         """Log predictive probability of ``data`` under a module's counts (None: a
         behaviour not learnt yet): of each kick's outcome, lost or kept and the reward's
         bin, and of the state each trial starts in (a ball is always seen round).
         Where a kept object ends up is the planner's (eq. 2), not evidence: it follows
         the shape of one object, and two cylinders of other lengths differ in it."""
-        module = self._zeros() if module is None else module
-        kappa = self.concentration
-        starts = 0.0
-        if data.starts.any():
-            starts = _log_dm(module.starts + kappa / self.n_states, data.starts)
-        return (log_marginal(module.lost, data.lost, kappa)
-                + log_marginal(module.bins, data.bins, kappa) + starts)
+        module, kappa = (self._zeros() if module is None else module), self.concentration
+        return (log_marginal(module.lost, data.lost, kappa, tops[0])
+                + log_marginal(module.bins, data.bins, kappa, tops[1])
+                + _log_dm(module.starts + kappa / self.n_states, data.starts))
 
     def _regate(self) -> None:
         """From the running trial's posterior: the module to act with, whether the look
@@ -441,16 +444,14 @@ class BayesianModules(BehaviorLearner):
                 ) -> int | None:
         """A look's module from its options' log posteriors: an undecided look
         (``current`` None) takes the best option once it leads the next by
-        ``decision_log_odds`` (else None: it waits); a look that shares its module keeps
-        it until another option leads it by as much (a split); a look alone in its module
-        joins another as soon as that explains it better (a merge)."""
+        ``decision_log_odds`` (else None: it waits); an assigned look keeps its module
+        until another option leads it by as much: to a module of its own (a split) or,
+        alone in its module, to another (a merge)."""
         order = np.argsort(-scores, kind="stable")
         best = options[int(order[0])]
         if current is None:
             lead = np.inf if len(scores) == 1 else scores[order[0]] - scores[order[1]]
             return best if lead >= self.decision_log_odds else None
-        if current == options[-1] and current != NEW:
-            return best
         lead = scores[order[0]] - scores[options.index(current)]
         return best if lead >= self.decision_log_odds else current
 

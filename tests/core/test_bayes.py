@@ -52,34 +52,34 @@ def test_worked_example_likelihood_ratios_of_a_slide_and_a_roll():
     """docs/behavior_learning.md: module A saw 5 rolls and 1 slide in a state, module B
     10 slides. kappa = 1, two bins (slide, roll); one state, one action.
 
-    Posterior means (eqs. 2-3 with back-off): A: pool = ([1, 5] + 1/2) / 7, P(slide) =
-    (1 + 1.5/7) / 7 = 8.5/49; B: pool = ([10, 0] + 1/2) / 11, P(roll) = 0.5/121.
-
-    Evidence of one slide. A: action level 1.5/7 = 0.2143; pair level, pool over
-    A and the slide ([2, 5] + 1/2) / 8 = [0.3125, 0.6875], (1 + 0.3125) / 7 = 0.1875;
-    together 0.04018. B: 10.5/11 = 0.95455 and (10 + 11.5/12) / 11 = 0.99621; together
-    0.95093. A slide favours B 23.67 : 1.
-    Evidence of one roll. A: 5.5/7 = 0.78571 and (5 + 6.5/8) / 7 = 0.83036: 0.65242.
-    B: 0.5/11 = 0.04545 and (0 + 1.5/12) / 11 = 0.01136: 0.00051653. A roll favours A
-    1263 : 1.
+    Base (what the action does in the module's states, each state counted once per
+    outcome seen, backed off to uniform): A saw both in one state, ([1, 1] + 1/2) / 3 =
+    [1/2, 1/2]; B only slides, ([1, 0] + 1/2) / 2 = [3/4, 1/4].
+    Posterior means (eqs. 2-3): A (1 + 1/2) / 7 = 1.5/7 slide, 5.5/7 roll; B
+    (10 + 3/4) / 11 = 10.75/11 slide, 0.25/11 roll. One kick's evidence is its
+    posterior mean: a slide favours B 4.561 : 1, a roll favours A 34.57 : 1.
     """
     a = np.zeros((1, 1, 2))
     a[0, 0] = [1, 5]
     b = np.zeros((1, 1, 2))
     b[0, 0] = [10, 0]
     pa, pb = backed_off(a, 1.0)[0, 0], backed_off(b, 1.0)[0, 0]
-    np.testing.assert_allclose(pa, [8.5 / 49, 40.5 / 49])
-    np.testing.assert_allclose(pb, [120.5 / 121, 0.5 / 121])
+    np.testing.assert_allclose(pa, [1.5 / 7, 5.5 / 7])
+    np.testing.assert_allclose(pb, [10.75 / 11, 0.25 / 11])
     slide = np.zeros((1, 1, 2))
     slide[0, 0, 0] = 1
     roll = np.zeros((1, 1, 2))
     roll[0, 0, 1] = 1
-    assert math.exp(log_marginal(a, slide, 1.0)) == pytest.approx(1.5 / 7 * 1.3125 / 7)
-    assert math.exp(log_marginal(b, slide, 1.0)) == pytest.approx(10.5 / 11 * (10 + 11.5 / 12) / 11)
+    assert math.exp(log_marginal(a, slide, 1.0)) == pytest.approx(1.5 / 7)
+    assert math.exp(log_marginal(b, slide, 1.0)) == pytest.approx(10.75 / 11)
     assert math.exp(log_marginal(b, slide, 1.0) - log_marginal(a, slide, 1.0)) \
-        == pytest.approx(23.67, abs=0.01)
+        == pytest.approx(4.561, abs=0.001)
     assert math.exp(log_marginal(a, roll, 1.0) - log_marginal(b, roll, 1.0)) \
-        == pytest.approx(1263.1, abs=0.1)
+        == pytest.approx(34.57, abs=0.01)
+    # two rolls: the look's first roll is part of what predicts its second
+    assert math.exp(log_marginal(a, 2 * roll, 1.0) - log_marginal(b, 2 * roll, 1.0)) \
+        == pytest.approx((5.5 / 7 * 6.5 / 8) / (0.25 / 11 * 1.25 / 12))
+    assert (5.5 / 7 * 6.5 / 8) / (0.25 / 11 * 1.25 / 12) == pytest.approx(269.6, abs=0.1)
 
 
 def test_a_reward_is_shared_between_its_two_nearest_bins():
@@ -120,52 +120,60 @@ def test_where_a_kept_object_ends_up_is_not_evidence():
     assert learner._log_evidence(to_1, lost) < learner._log_evidence(None, lost)
 
 
-def test_log_marginal_is_the_product_of_sequential_predictives_in_any_order():
-    """Action level: outcomes pooled over states from (sum_s prior + 1/K); pair level:
-    each pair from prior[s, a] with the pool of prior and data together."""
+def test_log_marginal_is_the_product_of_sequential_predictives():
+    """Pairs in turn, (state, action) ascending; within a pair the outcomes in any order
+    under prior[s, a] + base[a], the base counting each state of the prior and of the
+    pairs scored before once per outcome seen there, backed off to ``top``."""
     rng = np.random.default_rng(3)
     prior = rng.integers(0, 4, size=(2, 2, 3)).astype(float)
+    top = np.array([[0.5, 0.3, 0.2], [0.1, 0.1, 0.8]])
     outcomes = {(0, 1): [2, 0, 2, 2], (1, 0): [1], (1, 1): [0, 0]}
     data = np.zeros((2, 2, 3))
     for (s, a), os in outcomes.items():
         for o in os:
             data[s, a, o] += 1
-    both = (prior + data).sum(axis=0)
-    pool = (both + 1.0 / 3) / (both.sum(axis=1, keepdims=True) + 1.0)
-    uniform = np.full(3, 1.0 / 3)
     for order in (lambda v: v, lambda v: list(reversed(v))):
-        pairs = sum(sequential_log_prob(order(os), prior[s, a], pool[a], 1.0)
-                    for (s, a), os in outcomes.items())
-        per_action = {a: [o for (s, b), os in outcomes.items() if b == a for o in order(os)]
-                      for a in (0, 1)}
-        actions = sum(sequential_log_prob(os, prior.sum(axis=0)[a], uniform, 1.0)
-                      for a, os in per_action.items())
-        assert log_marginal(prior, data, 1.0) == pytest.approx(pairs + actions)
+        seen, total = prior.copy(), 0.0
+        for (s, a), os in sorted(outcomes.items()):
+            tables = (seen[:, a] > 0).sum(axis=0)
+            base = (tables + top[a]) / (tables.sum() + 1.0)
+            total += sequential_log_prob(order(os), prior[s, a], base, 1.0)
+            for o in os:
+                seen[s, a, o] += 1
+        assert log_marginal(prior, data, 1.0, top) == pytest.approx(total)
 
 
 def test_a_module_with_few_samples_gives_weak_evidence_either_way():
-    """One slide seen against ten: the same surprise (a roll) costs the young module
-    far less than the mature one.
-
-    young [1, 0]: action 0.5/2, pair pool ([1, 1] + 1/2) / 3 = 1/2: 0.5/2 -> 0.0625;
-    mature [10, 0]: action 0.5/11, pair pool ([10, 1] + 1/2) / 12: 0.125/11.
-    """
+    """One slide seen against ten in the same state: both bases are ([1, 0] + 1/2) / 2,
+    and a roll costs the young module 0.25/2, the mature one 0.25/11."""
     young, mature = np.zeros((1, 1, 2)), np.zeros((1, 1, 2))
     young[0, 0] = [1, 0]
     mature[0, 0] = [10, 0]
     roll = np.zeros((1, 1, 2))
     roll[0, 0, 1] = 1
-    assert math.exp(log_marginal(young, roll, 1.0)) == pytest.approx(0.0625)
-    assert math.exp(log_marginal(mature, roll, 1.0)) == pytest.approx(0.5 / 11 * 0.125 / 11)
+    assert math.exp(log_marginal(young, roll, 1.0)) == pytest.approx(0.125)
+    assert math.exp(log_marginal(mature, roll, 1.0)) == pytest.approx(0.25 / 11)
 
 
 def test_a_new_behaviour_is_scored_by_the_prior_predictive():
-    """No counts, two slides: action level from [1/2, 1/2]: 0.5 * 1.5/2 = 0.375; pair
-    level with the pool of the data ([2, 0] + 1/2) / 3 = [5/6, 1/6]: 5/6 * (11/6)/2."""
-    data = np.zeros((1, 1, 2))
+    """No counts; two slides in state 0, then one in state 1. State 0 from the top
+    level, [1/2, 1/2]: 0.5 x 1.5/2 = 0.375; state 1 from a base that has seen a slide
+    in one state, ([1, 0] + 1/2) / 2: 0.75. With a top level of two modules that slide
+    and one that rolls, ([2, 1] + 1/2) / 4 = [0.625, 0.375], the first slide costs
+    less: 0.625 x 1.625/2, then ([1, 0] + 0.625, 0.375) / 2: 0.8125."""
+    data = np.zeros((2, 1, 2))
     data[0, 0] = [2, 0]
-    assert math.exp(log_marginal(np.zeros((1, 1, 2)), data, 1.0)) \
-        == pytest.approx(0.375 * (5 / 6) * (11 / 6) / 2)
+    data[1, 0] = [1, 0]
+    assert math.exp(log_marginal(np.zeros((2, 1, 2)), data, 1.0)) \
+        == pytest.approx(0.375 * 0.75)
+    slides, rolls = np.zeros((2, 1, 2)), np.zeros((2, 1, 2))
+    slides[:, 0, 0] = 3
+    rolls[0, 0, 1] = 4
+    learner = BayesianModules(n_states=2, n_actions=1, seed=0, reward_bins=[1.0])
+    top = learner._top([slides, slides, rolls])
+    np.testing.assert_allclose(top, [[0.625, 0.375]])
+    assert math.exp(log_marginal(np.zeros((2, 1, 2)), data, 1.0, top)) \
+        == pytest.approx(0.625 * 1.625 / 2 * 0.8125)
 
 
 # ------------------------------------------------------------------ the prior
@@ -174,7 +182,7 @@ def test_crp_prior_and_look_weight_in_the_posterior():
     """Two looks of one module against a new behaviour: log 2 vs log alpha, plus
     look_weight x r / (1 + |r|) of the categoriser's response r (0.25: 0.2), plus the
     evidence."""
-    learner = make(alpha=0.5, look_weight=2.0)
+    learner = make(alpha=0.1, look_weight=2.0)
     trial(learner, 0, [(0, SLIDE)] * 4)
     trial(learner, 1, [(0, SLIDE)] * 4)
     assert learner.trial_modules() == [0, 0]
@@ -182,7 +190,7 @@ def test_crp_prior_and_look_weight_in_the_posterior():
     options, scores = learner.posterior(7)
     assert options == [0, NEW]
     assert scores[0] == pytest.approx(math.log(2) + 2.0 * 0.2)
-    assert scores[1] == pytest.approx(math.log(0.5))
+    assert scores[1] == pytest.approx(math.log(0.1))
 
 
 def test_first_trial_makes_the_first_module():
@@ -210,11 +218,11 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
     """Module 0 rolled 9 times in state 0 (3 trials). A look slid twice in state 1 in two
     trials: its evidence for module 0 is that of both trials together, by hand:
 
-    next state (K = 4): action level from [9, 0, 0, 0] + 1/4: 0.25/10, then 1.25/11;
-      pair level, pool ([9, 2, 0, 0] + 1/4) / 12, pair (1, kick) never tried: 2.25/12,
-      then (1 + 2.25/12) / 2;
-    reward bin: action level from [0, 9] + 1/2: 0.5/10, then 1.5/11; pair level, pool
-      ([2, 9] + 1/2) / 12: 2.5/12, then (1 + 2.5/12) / 2;
+    kept or lost (K = 2): the top level, module 0 alone, kept in one state: ([1, 0] +
+      1/2) / 2 = [3/4, 1/4]; module 0's base ([1, 0] + [3/4, 1/4]) / 2 = [7/8, 1/8];
+      pair (1, kick) never tried: 0.875, then 1.875/2;
+    reward bin (K = 2, rolls in bin 1): top ([0, 1] + 1/2) / 2, base [1/8, 7/8]: 0.125,
+      then 1.125/2;
     first states: ([3, 0, 0] + 1/3): (1/3) / 4, then (4/3) / 5;
     the prior: log 3 (module 0's trials), no categoriser response.
     """
@@ -225,11 +233,9 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
     trial(learner, 2, [(1, SLIDE)])
     options, scores = learner.posterior(2)
     assert options[0] == 0 and 2 not in [g for g, m in learner._module_of.items() if m == 0]
-    by_hand = math.log(0.95 * (10.5 / 11)            # kept or lost, action level
-                       * (11.5 / 12) * (1 + 11.5 / 12) / 2  # kept or lost, pair level
-                       * (0.5 / 10) * (1.5 / 11)          # reward bin, action level
-                       * (2.5 / 12) * (1 + 2.5 / 12) / 2  # reward bin, pair level
-                       * (1 / 3) / 4 * (4 / 3) / 5)       # first states
+    by_hand = math.log(0.875 * 1.875 / 2          # kept or lost
+                       * 0.125 * 1.125 / 2        # reward bin
+                       * (1 / 3) / 4 * (4 / 3) / 5)  # first states
     assert scores[0] == pytest.approx(math.log(3) + by_hand)  # 3 trials, no response
 
 
@@ -237,11 +243,11 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
 
 def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
     """A look that looks like B and slides where B and C both slide is first given to
-    B (the photometric prior); its next trial rolls where only C rolls, and both its
-    trials move to C: B's counts are rebuilt without them, the caller is told."""
+    B (the photometric prior); its next trial rolls where C rolls and B slid, and both
+    its trials move to C: B's counts are rebuilt without them, the caller is told."""
     learner = make(look_weight=8.0)  # a response of 1: 8 x 1/2 = 4 nats for B
-    for _ in range(4):  # B: slides in states 0 and 1
-        trial(learner, 0, [(0, SLIDE), (0, SLIDE), (1, SLIDE), (1, SLIDE)])
+    for _ in range(4):  # B: slides in states 0, 1 and 2
+        trial(learner, 0, [(0, SLIDE), (1, SLIDE), (2, SLIDE)])
     for _ in range(4):  # C: rolls in state 2, slides in state 1
         trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
     b, c = learner.trial_modules()[0], learner.trial_modules()[-1]
@@ -260,17 +266,24 @@ def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
 def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_the_rest():
     """C rolls in state 2 and slides in state 1 and 0. A new look's first trial rolls
     twice in state 0, where C slid ten times: a module is made for it. Its later trials
-    are C's behaviour; the look moves to C and the module made for it is removed."""
+    are C's behaviour; the look moves to C and the module made for it is removed, once
+    C leads its own module by decision_log_odds: here after its ninth trial (C's lead
+    grows with every trial a module of its own has to learn again, 0.2-1.0 nats each).
+    C keeps its index: it has more of the merged module's trials."""
     learner = make()
-    for _ in range(5):
+    for _ in range(10):
         trial(learner, 0, [(2, ROLL), (1, SLIDE), (0, SLIDE), (0, SLIDE)])
     first = trial(learner, 1, [(0, ROLL), (0, ROLL)])
     assert first.created and learner.n_modules == 2
-    result = None
-    for _ in range(6):
+    leads, result = [], None
+    for _ in range(10):
         result = trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
+        options, scores = learner.posterior(1)
+        leads.append(scores[options.index(0)] - scores[-1])
         if learner.n_modules == 1:
             break
+    assert len(leads) == 9 and all(b > a for a, b in zip(leads, leads[1:]))
+    assert leads[-2] < 3.0 <= leads[-1]
     assert learner.n_modules == 1
     assert result.renumber == [0, -1]
     assert learner.trial_modules() == [0] * len(learner.trial_modules())
@@ -280,12 +293,12 @@ def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_th
 
 def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence():
     """A rolls in state 0, B slides in states 0 and 1. Look 2 rolls three times in
-    state 2 and looks like A (to A by the prior's nat over the lead of 2.25); look 3
-    slides there and looks like B (to B). A trial that rolls and slides in state 2
-    shows them to be one object: the three trials are scored together, fit neither A
-    (all rolls) nor B (all slides), and move, as one look, to a module of their own; A
-    and B are rebuilt without them."""
-    learner = make()
+    state 2 and looks like A (to A, helped by its prior's 3 nats); look 3 slides there
+    and looks like B (to B). A trial that rolls and slides in state 2 shows them to be
+    one object: their three trials are one look, assigned to two modules, so it is
+    undecided until its pooled evidence decides (it fits neither A, all rolls, nor B,
+    all slides); A and B are rebuilt without its trials, and the caller is told."""
+    learner = make(look_weight=6.0)
     for _ in range(4):
         trial(learner, 0, [(0, ROLL)] * 3)
     for _ in range(4):
@@ -293,17 +306,17 @@ def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence(
     a = trial(learner, 2, [(2, ROLL)] * 3, photometric=[1.0, 0.0])
     b = trial(learner, 3, [(2, SLIDE)] * 3, photometric=[0.0, 1.0])
     assert (a.module, a.decided, b.module, b.decided) == (0, True, 1, True)
+    assert learner.modules[0].transition_counts[2].sum() == 3
     learner.begin_trial((), 2)
     learner.observe(2, KICK, ROLL, 2, False)
     learner.observe(2, KICK, SLIDE, 2, False)
     joined = learner.end_trial(2, [3])
     assert sorted(learner._looks) == [0, 1, 2]
     assert [t[0] for t in learner._trials[8:]] == [2, 2, 2]
-    assert (joined.module, joined.created, joined.decided, joined.revised) == (2, True, True, True)
-    assert learner.trial_modules() == [0] * 4 + [1] * 4 + [2] * 3
+    assert (joined.decided, joined.revised) == (False, True)
+    assert learner.trial_modules() == [0] * 4 + [1] * 4 + [-1] * 3
     assert learner.modules[0].transition_counts[2].sum() == 0
     assert learner.modules[1].transition_counts[2].sum() == 0
-    assert learner.modules[2].transition_counts[2, KICK, 2] == 8
 
 
 def test_looks_of_one_module_joined_keep_it():
