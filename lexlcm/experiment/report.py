@@ -51,8 +51,9 @@ SUCCESS_POINTS = ((0, "before phase 3"), (SUCCESS_TRIAL, f"at trial {SUCCESS_TRI
                   (FINAL_TRIAL, f"at trial {FINAL_TRIAL}"))
 #: criterion -> (column heading, what it asks of a run)
 CRITERIA = {
-    "modules": ("modules", ("one module per training object (summary 'modules', the modules "
-                            "at the end of phase 1, equals their number; the paper's 4)")),
+    "modules": ("modules", ("one module per training object (summary 'modules', the most "
+                            "modules at any trial of phase 1, equals their number; the "
+                            "paper's 4)")),
     "consistency": (f"consistency >= {CONSISTENCY_MIN}",
                     f"every training object's module_consistency >= {CONSISTENCY_MIN}"),
     "bijection": ("bijection", ("hebbian_bijection: each module's strongest word is its "
