@@ -6,6 +6,7 @@ import shutil
 import os
 import signal
 import subprocess
+import threading
 import time
 
 import pytest
@@ -60,16 +61,30 @@ def test_real_lcm_spy_finds_our_types_under_xvfb(tmp_path, children):
     spy = subprocess.Popen([XVFB, "-a", str(VENV_BIN / "lcm-spy"), f"--lcm-url={url}"],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                            start_new_session=True)
+    lines: list[str] = []
+    ready = threading.Event()
+
+    def read() -> None:  # the JVM and Xvfb start in 2-10 s, longer on a loaded machine
+        for line in spy.stdout:
+            lines.append(line)
+            if "LCM types" in line:
+                ready.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
     try:
+        ready.wait(timeout=90)  # it has scanned the classpath: now it can hear the traffic
         publisher.go()
         publisher.result()
         time.sleep(1.0)
     finally:
         os.killpg(spy.pid, signal.SIGTERM)
         try:
-            out, _ = spy.communicate(timeout=30)
+            spy.wait(timeout=30)
         except subprocess.TimeoutExpired:
             os.killpg(spy.pid, signal.SIGKILL)
-            out, _ = spy.communicate(timeout=30)
+            spy.wait(timeout=30)
+        reader.join(timeout=30)
+    out = "".join(lines)
     assert "Found 10 LCM types" in out
     assert "HeadlessException" not in out
