@@ -47,6 +47,7 @@ between the best-matching behaviour and the best-matching label.
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 from dataclasses import asdict, dataclass, field
@@ -248,10 +249,9 @@ class Learner:
         that is within ``same_look`` (chi-square, eq. 14)."""
         best, best_d = None, self.same_look
         for stored, look in self._trial_store:
-            if len(stored):
-                d = min(float(chi_square_to_many(x, stored).min()) for x in frames)
-                if d <= best_d:
-                    best, best_d = look, d
+            d = _nearest(frames, stored)
+            if d <= best_d:
+                best, best_d = look, d
         return best
 
     def _looks_near(self, frames: list[np.ndarray]) -> list[int]:
@@ -260,8 +260,7 @@ class Learner:
         near several looks joins them into the oldest."""
         near: set[int] = set()
         for stored, look in self._trial_store:
-            if look not in near and len(stored) and min(
-                    float(chi_square_to_many(x, stored).min()) for x in frames) <= self.same_look:
+            if look not in near and _nearest(frames, stored) <= self.same_look:
                 near.add(look)
         return sorted(near)
 
@@ -446,6 +445,14 @@ class Learner:
 # arrays are loaded with allow_pickle=False; object arrays cannot be saved.
 # ``state.json`` carries the SHA-256 of its arrays file so a torn pair is refused.
 # ``previous.json`` (and its arrays file) is the checkpoint before the last one.
+
+def _nearest(frames: list[np.ndarray], stored: np.ndarray) -> float:
+    """The chi-square distance (eq. 14) between the nearest of ``frames`` and of the
+    stored frames ``(F, D)`` (inf: none stored)."""
+    if not len(stored):
+        return math.inf
+    return min(float(chi_square_to_many(x, stored).min()) for x in frames)
+
 
 def _split(tree: Any, arrays: dict[str, np.ndarray], path: str) -> Any:
     if isinstance(tree, np.ndarray):
