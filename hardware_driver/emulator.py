@@ -135,7 +135,8 @@ class Firmware:
         self._last_replies: list[bytes] = []     # what was sent for it so far
         self._motion: tuple[int, float] | None = None       # (seq, start time) of the running one
         self._last_motion: tuple[int, str] = (0, DONE)       # (seq, outcome) for H
-        self._last_rx = clock()
+        self._last_rx = 0.0
+        self._heard()
         self._drop = 0
         self._drop_verb: str | None = None
         self._corrupt = 0
@@ -203,10 +204,21 @@ class Firmware:
                 return None
             started = self._motion[1]
             end = self._motion_seconds_left(self.clock() - started)
-            due = min(started + self.motion_cap_s, self._last_rx + 2 * self.watchdog_s)
+            due = min(started + self.motion_cap_s,
+                      self.clock() + 2 * self.watchdog_s - self._silence())
             if end is not None:
                 due = min(due, self.clock() + end)
             return max(0.0, due - self.clock())
+
+    # ------------------------------------------------------------------ the watchdog
+
+    def _heard(self) -> None:
+        """A readable line came from the host now."""
+        self._last_rx = self.clock()
+
+    def _silence(self) -> float:
+        """How long the host has been silent, as the watchdog counts it."""
+        return self.clock() - self._last_rx
 
     # ------------------------------------------------------------------ the motors
     # What a motion does to the robot. This firmware only times it (``motion_s``);
@@ -253,7 +265,7 @@ class Firmware:
         self._motion = None
         self._stop_motors()
         now = self.clock()
-        self.stops.append(WheelStop(now, seq, reason, now - self._last_rx))
+        self.stops.append(WheelStop(now, seq, reason, self._silence()))
         self._last_motion = (seq, reason)
         return [self._send(encode_line(ERR, seq, reason),
                            remember=self._last_line is not None
@@ -272,7 +284,7 @@ class Firmware:
             return [self._send(encode_line(ERR, None, "CHECKSUM"))]
         if line.seq is None or not 1 <= line.seq <= 65535:
             return [self._send(encode_line(ERR, None, "SYNTAX"))]
-        self._last_rx = self.clock()  # a readable line from the host feeds the watchdog
+        self._heard()  # a readable line from the host feeds the watchdog
         if line.verb != PING and raw == self._last_line:
             # a resend of the last command: replay what was said, never act twice
             return [self._send(r) for r in self._last_replies]
@@ -324,7 +336,7 @@ class Firmware:
         if self._motion is None:
             return []
         now = self.clock()
-        if now - self._last_rx > 2 * self.watchdog_s:
+        if self._silence() > 2 * self.watchdog_s:
             self.kicker_armed = False
             return self._cut("WATCHDOG")
         seq, started = self._motion

@@ -54,16 +54,33 @@ class SimulatedFirmware(Firmware):
     the simulation, in :meth:`advance`), or are cut by the firmware's own
     rules (``S``, ``E``, the watchdog, the time cap), which stop the robot.
 
+    The firmware's clock is the robot's: simulated time, which passes only as
+    the camera advances the physics. The time cap counts it. The watchdog
+    counts host silence in both the robot's time and the wall clock's and
+    stops the robot once both exceed 2T. The robot cannot drive away while the
+    host's loop is slow (no frame, no motion), and the host beats by its own
+    clock, so a simulation faster than real time does not make its beats late.
+
     Args:
         robot: a :class:`bullet_world.hil.SimulatedRobot`.
-        watchdog_s, motion_cap_s, clock: those of :class:`Firmware`.
+        watchdog_s, motion_cap_s: those of :class:`Firmware`.
+        wall_clock: monotonic wall seconds, the host's clock.
     """
 
     def __init__(self, robot: Any, *, watchdog_s: float = 0.25, motion_cap_s: float = 15.0,
-                 clock: Callable[[], float] = time.monotonic):
-        super().__init__(motion_s=0.0, watchdog_s=watchdog_s, motion_cap_s=motion_cap_s,
-                         clock=clock)
+                 wall_clock: Callable[[], float] = time.monotonic):
         self.robot = robot
+        self.wall_clock = wall_clock
+        self._last_rx_wall = wall_clock()
+        super().__init__(motion_s=0.0, watchdog_s=watchdog_s, motion_cap_s=motion_cap_s,
+                         clock=lambda: robot.world.sim_time_s)
+
+    def _heard(self) -> None:
+        super()._heard()
+        self._last_rx_wall = self.wall_clock()
+
+    def _silence(self) -> float:
+        return min(super()._silence(), self.wall_clock() - self._last_rx_wall)
 
     def _start_motors(self, verb: str, args: tuple[int, ...]) -> None:
         # the protocol's units: percent; centidegrees and millimetres

@@ -26,7 +26,7 @@ from hardware_driver.hil import (
     SimulationHands,
     hil_driver_config,
 )
-from hardware_driver.kicker import MOVE, KickerLink, KickerRefused, encode_line
+from hardware_driver.kicker import HEARTBEAT, MOVE, KickerLink, KickerRefused, encode_line
 from hardware_driver.node import HIL_KICKER_POLL_S, Driver
 from lexlcm.bus.node import STEP_RESULT, TRIAL_EVENT, Node
 from lexlcm.core.features import GreenCarpetPerception
@@ -38,10 +38,10 @@ pytestmark = pytest.mark.timeout(120)
 class Loop:
     """The simulated robot, its firmware on a pty, the host's link, and the camera."""
 
-    def __init__(self, seed: int = 0, watchdog_s: float = 0.25):
+    def __init__(self, seed: int = 0, watchdog_s: float = 0.25, wall_clock=time.monotonic):
         self.world = World({}, seed=seed)
         self.robot = SimulatedRobot(self.world)
-        self.firmware = SimulatedFirmware(self.robot, watchdog_s=watchdog_s)
+        self.firmware = SimulatedFirmware(self.robot, watchdog_s=watchdog_s, wall_clock=wall_clock)
         self.emulator = KickerEmulator(self.firmware)
         self.port = self.emulator.start()
         self.link = KickerLink(self.port, poll_s=HIL_KICKER_POLL_S)
@@ -197,24 +197,61 @@ def test_stop_halts_the_simulated_motion_where_it_is(loop):
     assert 0.05 < math.dist(pose0[:2], stopped[:2]) < 0.5
 
 
-def test_the_watchdog_stops_the_simulated_robot_when_the_host_falls_silent(loop):
-    hil = loop()
-    hil.robot.place("box", 2, trial=True)
-    # the host starts a long move and then never beats (nor reads) again
-    hil.link._write(encode_line(MOVE, 900, -2000, 0, 0))
+def start_long_move(hil, seq=900):
+    """The host starts a long move (2 m back) and reads nothing more."""
+    hil.link._write(encode_line(MOVE, seq, -2000, 0, 0))
     deadline = time.monotonic() + 2.0
     while not hil.robot.moving and time.monotonic() < deadline:
         time.sleep(0.01)
     assert hil.robot.moving
-    for _ in range(4):
-        hil.idle()                                    # the base starts backing away
+
+
+def test_the_watchdog_stops_the_simulated_robot_when_the_host_falls_silent(loop):
+    hil = loop()
+    hil.robot.place("box", 2, trial=True)
+    start_long_move(hil)
     time.sleep(3 * hil.firmware.watchdog_s)
-    assert not hil.robot.moving
+    # no frame, no robot time: the robot has not moved, and the watchdog waits for it
+    assert hil.robot.moving and hil.firmware.stops == []
+    frames = 0
+    while hil.robot.moving and frames < 60:
+        hil.idle()
+        frames += 1
+    # 2T = 0.5 s of robot time is 15 frames at 30 Hz: it stops in the 16th
+    assert frames == 16
     assert [s.reason for s in hil.firmware.stops] == ["WATCHDOG"]
+    assert 2 * hil.firmware.watchdog_s < hil.firmware.stops[0].silent_s \
+        <= 2 * hil.firmware.watchdog_s + 1 / 30
     stopped = hil.pose()
     for _ in range(10):
         hil.idle()
     assert math.dist(stopped[:2], hil.pose()[:2]) < 0.005
+
+
+def test_a_host_whose_loop_is_slow_but_beats_every_frame_keeps_the_robot_moving(loop):
+    wall = [0.0]
+    hil = loop(wall_clock=lambda: wall[0])
+    hil.robot.place("box", 2, trial=True)
+    start_long_move(hil)
+    for k in range(10):
+        wall[0] += 1.0                     # a second of wall time between frames: 4T
+        hil.link._write(encode_line(HEARTBEAT, 901 + k))
+        hil.idle()
+    assert hil.robot.moving and hil.firmware.stops == []
+
+
+def test_a_simulation_faster_than_the_wall_clock_does_not_make_the_beats_late(loop):
+    wall = [0.0]
+    hil = loop(wall_clock=lambda: wall[0])
+    hil.robot.place("box", 2, trial=True)
+    start_long_move(hil)
+    for _ in range(30):                    # 1 s of robot time within no wall time
+        hil.idle()
+    assert hil.robot.moving and hil.firmware.stops == []
+    wall[0] += 2 * hil.firmware.watchdog_s + 0.01   # now silent 2T by both clocks
+    hil.idle()
+    assert not hil.robot.moving
+    assert [s.reason for s in hil.firmware.stops] == ["WATCHDOG"]
 
 
 def test_a_latched_estop_refuses_simulated_motions(loop):
