@@ -186,7 +186,7 @@ class BayesianModules(BehaviorLearner):
                                "of that to what it does for behaviours in general",
                                low=0.0, low_open=True),
         "alpha": Param(float, 1.0, "Chinese restaurant process concentration: the prior "
-                       "weight of a behaviour not learnt yet against one trial of a module",
+                       "weight of a behaviour not learnt yet against one look of a module",
                        low=0.0, low_open=True),
         "look_weight": Param(float, 2.0, "a module's prior is multiplied by exp(look_weight "
                              "x r / (1 + |r|)), r the behaviour categoriser's output for "
@@ -245,18 +245,18 @@ class BayesianModules(BehaviorLearner):
         own = label.get(look)
         data = counts if extra is None else counts + extra
         prior = self._look_prior.get(look, self._prior_now)
-        trials_in: dict[int, int] = {}  # module -> its trials of other looks (the CRP)
+        looks_in: dict[int, int] = {}  # module -> its other looks (the CRP's customers)
         for g, k in label.items():
             if g != look:
-                trials_in[k] = trials_in.get(k, 0) + len(self._looks[g])
-        modules = {k: totals[k] - counts if own == k else totals[k] for k in sorted(trials_in)}
+                looks_in[k] = looks_in.get(k, 0) + 1
+        modules = {k: totals[k] - counts if own == k else totals[k] for k in sorted(looks_in)}
         tops = [self._top([m.lost for m in modules.values()]),
                 self._top([m.bins for m in modules.values()])]
         r = np.append(prior, np.zeros(max(0, max(modules, default=-1) + 1 - len(prior))))
-        scores = [math.log(trials_in[k]) + self.look_weight * r[k] / (1.0 + abs(r[k]))
+        scores = [math.log(looks_in[k]) + self.look_weight * r[k] / (1.0 + abs(r[k]))
                   + self._log_evidence(m, data, tops) for k, m in modules.items()]
         scores.append(math.log(self.alpha) + self._log_evidence(None, data, tops))
-        return [*modules, own if own is not None and own not in trials_in else NEW], \
+        return [*modules, own if own is not None and own not in looks_in else NEW], \
             np.asarray(scores)
 
     # ------------------------------------------------------------------ trials
@@ -412,13 +412,15 @@ class BayesianModules(BehaviorLearner):
                       tops: Sequence[np.ndarray | None] = (None, None)) -> float:
         """Log predictive probability of ``data`` under a module's counts (None: a
         behaviour not learnt yet): of each kick's outcome, lost or kept and the reward's
-        bin, and of the state each trial starts in (a ball is always seen round).
+        bin, and of whether each trial starts seen round (a ball always is) or along an
+        axis (which axis bin follows how the object was put down, not its behaviour).
         Where a kept object ends up is the planner's (eq. 2), not evidence: it follows
         the shape of one object, and two cylinders of other lengths differ in it."""
         module, kappa = (self._zeros() if module is None else module), self.concentration
+        axis_round = [np.array([c[:-1].sum(), c[-1]]) for c in (module.starts, data.starts)]
         return (log_marginal(module.lost, data.lost, kappa, tops[0])
                 + log_marginal(module.bins, data.bins, kappa, tops[1])
-                + _log_dm(module.starts + kappa / self.n_states, data.starts))
+                + _log_dm(axis_round[0] + kappa / 2, axis_round[1]))
 
     def _regate(self) -> None:
         """From the running trial's posterior: the module to act with, whether the look
@@ -490,15 +492,12 @@ class BayesianModules(BehaviorLearner):
                     totals[target] = totals.get(target, self._zeros()) + counts
             if not moved:
                 break
-        # a final module keeps the old index it shares the most trials with
-        shared: dict[tuple[int, int], int] = {}
-        for look, k in label.items():
-            for key in ((k, before[t]) for t in self._looks[look]
-                        if t < len(before) and before[t] >= 0):
-                shared[key] = shared.get(key, 0) + 1
+        # an old index stays with the oldest look it held that is still assigned: with
+        # the object that made the module, whichever part of a split has more trials
         heir: dict[int, int] = {}
-        for (k, old_index), _ in sorted(shared.items(), key=lambda kv: (-kv[1], kv[0][1])):
-            if k not in heir and old_index not in heir.values():
+        for look, old_index in ((t[0], b) for t, b in zip(self._trials, before) if b >= 0):
+            k = label.get(look)
+            if k is not None and k not in heir and old_index not in heir.values():
                 heir[k] = old_index
         used = sorted(set(label.values()), key=lambda k: (k not in heir, heir.get(k, 0), k))
         self._install(label, totals, used)

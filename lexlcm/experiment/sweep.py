@@ -138,9 +138,9 @@ class Block:
 PRESETS: dict[str, tuple[Block, ...]] = {
     "development": (Block((SHIPPED,), tuple(range(50))),
                     Block(tuple(generated(s) for s in range(10)), tuple(range(4)))),
-    "evaluation": (Block((SHIPPED,), tuple(range(3000, 3020))),
-                   Block(tuple(generated(s) for s in range(3000, 3005)),
-                         tuple(range(3000, 3004)))),
+    "evaluation": (Block((SHIPPED,), tuple(range(4000, 4020))),
+                   Block(tuple(generated(s) for s in range(4000, 4005)),
+                         tuple(range(4000, 4004)))),
 }
 
 

@@ -23,7 +23,7 @@ SLIDE, ROLL = 0.1, 2.0
 def make(**params) -> BayesianModules:
     params = {"reward_bins": [1.0], "concentration": 1.0, "alpha": 1.0,
               "look_weight": 2.0, "decision_log_odds": 3.0, **params}
-    return BayesianModules(n_states=3, n_actions=1, seed=0, **params)
+    return BayesianModules(n_states=4, n_actions=1, seed=0, **params)
 
 
 def trial(learner: BayesianModules, look: int, kicks: list[tuple[int, float]],
@@ -179,13 +179,14 @@ def test_a_new_behaviour_is_scored_by_the_prior_predictive():
 # ------------------------------------------------------------------ the prior
 
 def test_crp_prior_and_look_weight_in_the_posterior():
-    """Two looks of one module against a new behaviour: log 2 vs log alpha, plus
-    look_weight x r / (1 + |r|) of the categoriser's response r (0.25: 0.2), plus the
-    evidence."""
+    """A module of two looks (four trials) against a new behaviour: log 2, the looks it
+    holds, vs log alpha, plus look_weight x r / (1 + |r|) of the categoriser's response
+    r (0.25: 0.2), plus the evidence."""
     learner = make(alpha=0.1, look_weight=2.0)
-    trial(learner, 0, [(0, SLIDE)] * 4)
+    for _ in range(3):
+        trial(learner, 0, [(0, SLIDE)] * 4)
     trial(learner, 1, [(0, SLIDE)] * 4)
-    assert learner.trial_modules() == [0, 0]
+    assert learner.trial_modules() == [0, 0, 0, 0]
     learner.begin_trial([0.25], 7)  # a look not stored yet, response 0.25 to module 0
     options, scores = learner.posterior(7)
     assert options == [0, NEW]
@@ -223,8 +224,9 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
       pair (1, kick) never tried: 0.875, then 1.875/2;
     reward bin (K = 2, rolls in bin 1): top ([0, 1] + 1/2) / 2, base [1/8, 7/8]: 0.125,
       then 1.125/2;
-    first states: ([3, 0, 0] + 1/3): (1/3) / 4, then (4/3) / 5;
-    the prior: log 3 (module 0's trials), no categoriser response.
+    first states, with an axis (states 0, 1) or seen round (state 2): ([3, 0] + 1/2):
+      3.5 / 4, then 4.5 / 5;
+    the prior: log 1 (module 0's one look), no categoriser response.
     """
     learner = make()
     for _ in range(3):
@@ -235,8 +237,8 @@ def test_the_evidence_of_trials_of_one_look_is_pooled():
     assert options[0] == 0 and 2 not in [g for g, m in learner._module_of.items() if m == 0]
     by_hand = math.log(0.875 * 1.875 / 2          # kept or lost
                        * 0.125 * 1.125 / 2        # reward bin
-                       * (1 / 3) / 4 * (4 / 3) / 5)  # first states
-    assert scores[0] == pytest.approx(math.log(3) + by_hand)  # 3 trials, no response
+                       * 3.5 / 4 * 4.5 / 5)       # first states
+    assert scores[0] == pytest.approx(math.log(1) + by_hand)  # 1 look, no response
 
 
 # ------------------------------------------------------------------ revision and merge
@@ -248,7 +250,7 @@ def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
     learner = make(look_weight=8.0)  # a response of 1: 8 x 1/2 = 4 nats for B
     for _ in range(4):  # B: slides in states 0, 1 and 2
         trial(learner, 0, [(0, SLIDE), (1, SLIDE), (2, SLIDE)])
-    for _ in range(4):  # C: rolls in state 2, slides in state 1
+    for _ in range(6):  # C: rolls in state 2, slides in state 1
         trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
     b, c = learner.trial_modules()[0], learner.trial_modules()[-1]
     assert b != c and learner.n_modules == 2
@@ -257,35 +259,32 @@ def test_a_trial_assigned_wrongly_moves_when_later_evidence_says_so():
     assert first.module == b and first.decided
     assert learner.modules[b].transition_counts[1, KICK].sum() \
         == counts_b[1, KICK].sum() + 3
-    second = trial(learner, 2, [(2, ROLL), (2, ROLL)])
+    second = trial(learner, 2, [(2, ROLL)] * 3)
     assert second.module == c and second.revised
     assert learner.trial_modules()[-2:] == [c, c]
     np.testing.assert_array_equal(learner.modules[b].transition_counts, counts_b)
 
 
 def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_the_rest():
-    """C rolls in state 2 and slides in state 1 and 0. A new look's first trial rolls
-    twice in state 0, where C slid ten times: a module is made for it. Its later trials
-    are C's behaviour; the look moves to C and the module made for it is removed, once
-    C leads its own module by decision_log_odds: here after its ninth trial (C's lead
-    grows with every trial a module of its own has to learn again, 0.2-1.0 nats each).
-    C keeps its index: it has more of the merged module's trials."""
-    learner = make()
+    """C slides in states 0-2 and rolls in states 3-5 (six axis states). A new look's
+    first trial rolls twice in state 0, where C slid ten times: a module is made for it.
+    Its later trials are C's behaviour in C's other states: a module of its own has to
+    learn each of those pairs again where C predicts them, and the look moves to C (the
+    module made for it removed) once C leads by decision_log_odds: at its second later
+    trial. C keeps its index: its look is the older."""
+    learner = BayesianModules(n_states=7, n_actions=1, seed=0, reward_bins=[1.0])
+    c = [(0, SLIDE), (1, SLIDE), (2, SLIDE), (3, ROLL), (4, ROLL), (5, ROLL)]
     for _ in range(10):
-        trial(learner, 0, [(2, ROLL), (1, SLIDE), (0, SLIDE), (0, SLIDE)])
+        trial(learner, 0, c)
     first = trial(learner, 1, [(0, ROLL), (0, ROLL)])
     assert first.created and learner.n_modules == 2
-    leads, result = [], None
-    for _ in range(10):
-        result = trial(learner, 1, [(2, ROLL), (1, SLIDE), (1, SLIDE)])
-        options, scores = learner.posterior(1)
-        leads.append(scores[options.index(0)] - scores[-1])
-        if learner.n_modules == 1:
-            break
-    assert len(leads) == 9 and all(b > a for a, b in zip(leads, leads[1:]))
-    assert leads[-2] < 3.0 <= leads[-1]
+    later = trial(learner, 1, [c[0], c[1], c[3]])
+    options, scores = learner.posterior(1)
+    assert learner.n_modules == 2 and later.module == 1
+    assert scores[options.index(0)] - scores[options.index(1)] < 3.0
+    result = trial(learner, 1, [c[2], c[3], c[5]])
     assert learner.n_modules == 1
-    assert result.renumber == [0, -1]
+    assert result.renumber == [0, -1] and result.revised
     assert learner.trial_modules() == [0] * len(learner.trial_modules())
     # the looks' photometric priors follow the renumbering: one entry per module
     assert all(len(p) == 1 for p in learner._look_prior.values())
@@ -296,8 +295,10 @@ def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence(
     state 2 and looks like A (to A, helped by its prior's 3 nats); look 3 slides there
     and looks like B (to B). A trial that rolls and slides in state 2 shows them to be
     one object: their three trials are one look, assigned to two modules, so it is
-    undecided until its pooled evidence decides (it fits neither A, all rolls, nor B,
-    all slides); A and B are rebuilt without its trials, and the caller is told."""
+    decided afresh by its pooled evidence. A never kicked in state 2 and predicts it
+    broadly, B's slides in two states predict a slide there, and a behaviour of its own
+    would learn it from nothing: A explains four rolls and four slides best. B is rebuilt
+    without its trials, A with all of them, and the caller is told."""
     learner = make(look_weight=6.0)
     for _ in range(4):
         trial(learner, 0, [(0, ROLL)] * 3)
@@ -313,14 +314,15 @@ def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence(
     joined = learner.end_trial(2, [3])
     assert sorted(learner._looks) == [0, 1, 2]
     assert [t[0] for t in learner._trials[8:]] == [2, 2, 2]
-    assert (joined.decided, joined.revised) == (False, True)
-    assert learner.trial_modules() == [0] * 4 + [1] * 4 + [-1] * 3
-    assert learner.modules[0].transition_counts[2].sum() == 0
+    assert (joined.module, joined.decided, joined.revised) == (0, True, True)
+    assert learner.trial_modules() == [0] * 4 + [1] * 4 + [0] * 3
+    assert learner.modules[0].transition_counts[2].sum() == 8
     assert learner.modules[1].transition_counts[2].sum() == 0
 
 
 def test_looks_of_one_module_joined_keep_it():
-    learner = make()
+    # alpha 0.1: a look that rolls like A in A's one pair goes to A on its first trial
+    learner = make(alpha=0.1)
     for _ in range(3):
         trial(learner, 0, [(0, ROLL)] * 3)
     for _ in range(3):
