@@ -290,6 +290,26 @@ def test_a_module_made_for_a_first_trial_is_merged_into_the_one_that_explains_th
     assert all(len(p) == 1 for p in learner._look_prior.values())
 
 
+def test_a_split_module_keeps_its_index_with_its_oldest_look():
+    """Look 0 makes module 0 (two trials rolling in state 0); look 1, the same behaviour,
+    joins it with six trials. Look 0 then slides there three times: the module splits.
+    Index 0 stays with look 0, which made the module, though look 1 holds more of its
+    trials; look 1's part is the module made now."""
+    learner = make(alpha=0.1)
+    for _ in range(2):
+        trial(learner, 0, [(0, ROLL)] * 3)
+    for _ in range(6):
+        trial(learner, 1, [(0, ROLL)] * 3)
+    assert learner.trial_modules() == [0] * 8 and learner.n_modules == 1
+    for _ in range(2):
+        trial(learner, 0, [(0, SLIDE)] * 3)
+    assert learner.n_modules == 1
+    split = trial(learner, 0, [(0, SLIDE)] * 3)
+    assert learner.n_modules == 2 and split.revised and split.renumber is None
+    assert learner._module_of == {0: 0, 1: 1}
+    assert learner.trial_modules() == [0, 0] + [1] * 6 + [0] * 3
+
+
 def test_looks_joined_by_a_trial_are_one_look_assigned_by_their_pooled_evidence():
     """A rolls in state 0, B slides in states 0 and 1. Look 2 rolls three times in
     state 2 and looks like A (to A, helped by its prior's 3 nats); look 3 slides there
