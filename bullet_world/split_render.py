@@ -155,26 +155,36 @@ class SplitRenderer:
                   width, height))
         self._process.start()
         child.close()
+        self._rebuilding = False
 
-    def _ask(self, command: tuple) -> None:
-        self._conn.send(command)
+    def _answer(self) -> None:
         if not self._conn.poll(30.0):
             raise RuntimeError("the render worker did not answer within 30 s")
         self._conn.recv()
 
+    def _settle(self) -> None:
+        """Wait for the worker to finish a rebuild sent before."""
+        if self._rebuilding:
+            self._rebuilding = False
+            self._answer()
+
     def rebuild(self, object_name: str | None) -> None:
-        """The world rebuilt its scene with this object (None: floor and robot only)."""
-        self._ask(("scene", object_name, None))
+        """The world rebuilt its scene with this object (None: floor and robot only).
+
+        The worker rebuilds its copy while the world goes on (it settles the new
+        scene's physics); the next :meth:`render` waits for it."""
+        self._settle()
+        self._conn.send(("scene", object_name, None))
+        self._rebuilding = True
 
     def render(self, view: Any, client: int) -> np.ndarray:
         """The frame of ``view`` in the world's ``client``, as :func:`camera.render` draws it."""
+        self._settle()
         state = scene_state(client)
         self._state[:len(state)] = state
         self._conn.send(("frame", view))
         top = render_rows(view, self.config, top=True, client=client)
-        if not self._conn.poll(30.0):
-            raise RuntimeError("the render worker did not answer within 30 s")
-        self._conn.recv()
+        self._answer()
         return np.concatenate([top, self._pixels])
 
     def close(self) -> None:

@@ -9,7 +9,14 @@ import pytest
 from lexlcm.bus import conversions as conv
 from lexlcm.core.learner import Answer
 from lexlcm.errors import MessageError
-from lexlcm.msgs import camera_frame_t, label_answer_t, label_query_t, learner_status_t
+from lexlcm.msgs import (
+    camera_frame_t,
+    label_answer_t,
+    label_batch_answer_t,
+    label_batch_query_t,
+    label_query_t,
+    learner_status_t,
+)
 
 
 def test_image_round_trip_through_encoding():
@@ -117,6 +124,41 @@ def test_answer_round_trip(path):
     assert back["behavior_outputs"] == [0.1, 0.2, 1.5] and back["label_outputs"] == [0.25]
     assert (back["behavior_output"], back["label_output"], back["hebbian_weight"]) == \
         (1.5, 0.25, 0.3)
+
+
+def test_batch_query_and_answer_round_trip():
+    digests = ["0" * 32, "ab" * 16, "f" * 32]
+    query = label_batch_query_t.decode(conv.batch_query_to_msg(digests, 12).encode())
+    assert conv.batch_query_from_msg(query) == (12, digests)
+    ball = Answer(word="ball", path="behavior", behavior=1, behavior_output=2.5, label=0,
+                  label_output=0.5, hebbian_weight=0.75, behavior_outputs=[0.0, 2.5],
+                  label_outputs=[0.5])
+    sent = [conv.answer_to_msg(ball, 0), conv.unknown_image_to_msg(0),
+            conv.answer_to_msg(ball, 0)]
+    back = conv.batch_answer_from_msg(label_batch_answer_t.decode(
+        conv.batch_answer_to_msg(sent, 12).encode()))
+    assert [a["query_id"] for a in back] == [12, 12, 12]
+    assert [a["word"] for a in back] == ["ball", None, "ball"]
+    assert [a["image_unknown"] for a in back] == [False, True, False]
+    assert back[0]["behavior_outputs"] == [0.0, 2.5] and back[2]["hebbian_weight"] == 0.75
+
+
+@pytest.mark.parametrize("digests, match", [
+    ([], "n_images 0 is not in 1..1024"),
+    (["0" * 32] * 1025, "n_images 1025 is not in 1..1024"),
+    (["0" * 32, "0" * 31 + "G"], r"image_digests\[1\] '0+G' is not 32 lowercase hex"),
+])
+def test_bad_batch_queries_are_message_errors_naming_the_channel(digests, match):
+    msg = label_batch_query_t()
+    msg.query_id, msg.image_digests, msg.n_images = 3, digests, len(digests)
+    with pytest.raises(MessageError, match=f"^LABEL_BATCH_QUERY: query 3: {match}"):
+        conv.batch_query_from_msg(label_batch_query_t.decode(msg.encode()))
+
+
+@pytest.mark.parametrize("n", [0, 1025])
+def test_a_batch_query_of_no_images_or_too_many_is_not_built(n):
+    with pytest.raises(ValueError, match=f"1 to 1024 images, got {n}"):
+        conv.batch_query_to_msg(["0" * 32] * n, 3)
 
 
 def test_status_round_trip_pads_short_arrays():

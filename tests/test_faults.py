@@ -123,7 +123,8 @@ def test_flood_shares_the_payloads_and_keeps_its_pace():
                           rate_hz=1000.0, byte_rate=1e12, clock=lambda: clock[0], sleep=sleep)
     assert report.total == 1003 == len(sent)
     per_channel = Counter(sent)
-    assert sorted(per_channel.values()) == [100] * 7 + [101] * 3  # 1003 over 10 channels
+    q, r = divmod(1003, len(CHANNEL_TYPES))  # round robin: r channels get one more
+    assert sorted(per_channel.values()) == [q] * (len(CHANNEL_TYPES) - r) + [q + 1] * r
     assert sum(report.kinds.values()) == 1003
     # 1003 payloads at 1000/s take 1.003 s; the sleeps fill the time the clock did not move
     assert sum(slept) == pytest.approx(1.003, abs=0.003)
@@ -327,7 +328,7 @@ def test_ten_thousand_bad_payloads_are_counted_and_change_nothing(workdir):
     subs = accounting["subscriptions"]
     assert subs["world"] == {"ACTION": 1, "WORLD_CONTROL": 1, "HEARTBEAT": 1}
     assert set(subs["learner"]) == {"CAMERA", "STEP_RESULT", "TRIAL_EVENT", "LABEL",
-                                    "LABEL_QUERY", "HEARTBEAT"}
+                                    "LABEL_QUERY", "LABEL_BATCH_QUERY", "HEARTBEAT"}
     assert subs["caregiver"]["TRIAL_EVENT"] == 2  # its requester and its own subscription
     assert_nothing_lost(report)
 

@@ -98,3 +98,58 @@ def test_the_percept_memory_is_bounded(pair):
         learner._on_query(conv.query_to_msg(rgb, i, digest=digests[-1]))
     assert len(learner.percepts) == PERCEPT_MEMORY
     assert digests[0] not in learner.percepts and digests[-1] in learner.percepts
+
+
+def test_an_evaluation_names_the_images_seen_before_in_one_batch(pair):
+    """Every image the learner was sent: one LABEL_BATCH_QUERY round trip, each answer
+    the one a LABEL_QUERY of that image alone gets; an image never sent is left out."""
+    learner, caregiver, perceived = pair
+    images = [picture(colour, angle) for colour, angle in
+              (((200, 40, 30), 10.0), ((30, 40, 200), 50.0), ((200, 40, 30), 120.0))]
+    digests = [conv.image_digest(rgb.tobytes()) for rgb in images]
+    singles = [caregiver.ask_name(rgb, d) for rgb, d in zip(images, digests)]
+    never_sent = conv.image_digest(picture((200, 200, 30), 0.0).tobytes())
+    batch = caregiver.ask_names_seen([digests[0], never_sent, digests[1], digests[2]])
+    assert sorted(batch) == [0, 2, 3]
+    assert [batch[i]["word"] for i in (0, 2, 3)] == [s["word"] for s in singles]
+    assert singles[0]["word"] == "red thing"
+    for i, single in zip((0, 2, 3), singles):
+        assert json.dumps({**batch[i], "query_id": 0}) == json.dumps({**single, "query_id": 0})
+    assert len(perceived) == 3  # the batch named the images by digest alone
+    assert learner.batch_replier.stats["answered"] == 1
+    assert learner.counters["queries"] == 6 and learner.counters["unknown_images"] == 0
+
+
+def test_a_batch_to_a_learner_that_lost_its_percepts_sends_the_pixels_again(pair):
+    learner, caregiver, perceived = pair
+    rgb = picture((200, 40, 30), 30.0)
+    digest = conv.image_digest(rgb.tobytes())
+    first = caregiver.ask_name(rgb, digest)
+    learner.percepts.clear()  # what a restarted learner holds
+    assert caregiver.ask_names_seen([digest]) == {}
+    assert learner.counters["unknown_images"] == 1
+    assert digest not in caregiver.images_seen_by_learner  # so the pixels go again
+    again = caregiver.ask_name(rgb, digest)
+    assert again["word"] == first["word"] and len(perceived) == 2
+
+
+def test_a_malformed_batch_query_is_counted_and_dropped(pair):
+    learner, _, perceived = pair
+    msg = conv.batch_query_to_msg(["ab" * 16, "not a digest"], 8)
+    assert learner._on_batch_query(msg) is None
+    assert learner.counters["bad_queries"] == 1 and learner.counters["queries"] == 0
+    assert perceived == []
+
+
+def test_a_batch_answer_of_the_wrong_length_makes_the_caregiver_ask_one_by_one(pair):
+    learner, caregiver, _ = pair
+    rgb = picture((200, 40, 30), 70.0)
+    digest = conv.image_digest(rgb.tobytes())
+    caregiver.ask_name(rgb, digest)
+    answer = learner._on_batch_query
+    learner.batch_replier.handler = lambda msg: conv.batch_answer_to_msg([], msg.query_id)
+    assert caregiver.ask_names_seen([digest]) == {}
+    assert caregiver.counters["bad_batch_answers"] == 1
+    assert digest in caregiver.images_seen_by_learner  # the learner still holds it
+    learner.batch_replier.handler = answer
+    assert caregiver.ask_names_seen([digest])[0]["word"] == "red thing"

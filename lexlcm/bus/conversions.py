@@ -22,6 +22,8 @@ from lexlcm.msgs import (
     camera_frame_t,
     heartbeat_t,
     label_answer_t,
+    label_batch_answer_t,
+    label_batch_query_t,
     label_query_t,
     label_t,
     learner_status_t,
@@ -195,6 +197,59 @@ def answer_from_msg(msg: label_answer_t) -> dict[str, Any]:
             "behavior_outputs": list(msg.behavior_outputs),
             "label_outputs": list(msg.label_outputs),
             "image_unknown": bool(msg.image_unknown)}
+
+
+#: Most images one LABEL_BATCH_QUERY names (label_batch_query_t.n_images).
+MAX_BATCH_IMAGES = 1024
+
+
+def batch_query_to_msg(digests: list[str], query_id: int) -> label_batch_query_t:
+    """A LABEL_BATCH_QUERY naming images the learner was sent before, by digest."""
+    if not 1 <= len(digests) <= MAX_BATCH_IMAGES:
+        raise ValueError(f"a batch query names 1 to {MAX_BATCH_IMAGES} images, got "
+                         f"{len(digests)}")
+    msg = label_batch_query_t()
+    msg.utime = now_utime()
+    msg.query_id = int(query_id)
+    msg.image_digests = [str(d) for d in digests]
+    msg.n_images = len(msg.image_digests)
+    return msg
+
+
+def batch_query_from_msg(msg: label_batch_query_t, *, channel: str = "LABEL_BATCH_QUERY"
+                         ) -> tuple[int, list[str]]:
+    """``(query_id, digests)``.
+
+    Raises:
+        MessageError: no images or more than :data:`MAX_BATCH_IMAGES`, or a digest
+            that is not 32 lowercase hex characters (named by its index).
+    """
+    if not 1 <= msg.n_images <= MAX_BATCH_IMAGES:
+        raise MessageError(f"{channel}: query {msg.query_id}: n_images {msg.n_images} is not "
+                           f"in 1..{MAX_BATCH_IMAGES}")
+    for i, digest in enumerate(msg.image_digests):
+        if not _DIGEST.fullmatch(digest):
+            raise MessageError(f"{channel}: query {msg.query_id}: image_digests[{i}] "
+                               f"{shown(digest)} is not 32 lowercase hex characters")
+    return int(msg.query_id), list(msg.image_digests)
+
+
+def batch_answer_to_msg(answers: list[label_answer_t], query_id: int) -> label_batch_answer_t:
+    """The answers to a LABEL_BATCH_QUERY (each from :func:`answer_to_msg` or
+    :func:`unknown_image_to_msg`), in the query's order, all under its ``query_id``."""
+    msg = label_batch_answer_t()
+    msg.utime = now_utime()
+    msg.query_id = int(query_id)
+    for answer in answers:
+        answer.query_id = msg.query_id
+    msg.answers = list(answers)
+    msg.n_answers = len(msg.answers)
+    return msg
+
+
+def batch_answer_from_msg(msg: label_batch_answer_t) -> list[dict[str, Any]]:
+    """Each answer of a LABEL_BATCH_ANSWER as :func:`answer_from_msg` reads it."""
+    return [answer_from_msg(a) for a in msg.answers]
 
 
 def status_to_msg(status: dict[str, Any], *, seq: int, last_label_seq: int,

@@ -65,6 +65,8 @@ from lexlcm.msgs import (
     camera_frame_t,
     heartbeat_t,
     label_answer_t,
+    label_batch_answer_t,
+    label_batch_query_t,
     label_query_t,
     label_t,
     learner_status_t,
@@ -84,6 +86,8 @@ TRIAL_EVENT = "TRIAL_EVENT"
 LABEL = "LABEL"
 LABEL_QUERY = "LABEL_QUERY"
 LABEL_ANSWER = "LABEL_ANSWER"
+LABEL_BATCH_QUERY = "LABEL_BATCH_QUERY"
+LABEL_BATCH_ANSWER = "LABEL_BATCH_ANSWER"
 LEARNER_STATUS = "LEARNER_STATUS"
 HEARTBEAT = "HEARTBEAT"
 
@@ -97,6 +101,8 @@ CHANNEL_TYPES: dict[str, type] = {
     LABEL: label_t,
     LABEL_QUERY: label_query_t,
     LABEL_ANSWER: label_answer_t,
+    LABEL_BATCH_QUERY: label_batch_query_t,
+    LABEL_BATCH_ANSWER: label_batch_answer_t,
     LEARNER_STATUS: learner_status_t,
     HEARTBEAT: heartbeat_t,
 }
@@ -874,7 +880,8 @@ class Replier:
 
 __all__ = [
     "CAMERA", "ACTION", "STEP_RESULT", "WORLD_CONTROL", "TRIAL_EVENT", "LABEL", "LABEL_QUERY",
-    "LABEL_ANSWER", "LEARNER_STATUS", "HEARTBEAT", "CHANNEL_TYPES", "COUNTER_NAMES",
+    "LABEL_ANSWER", "LABEL_BATCH_QUERY", "LABEL_BATCH_ANSWER", "LEARNER_STATUS", "HEARTBEAT",
+    "CHANNEL_TYPES", "COUNTER_NAMES",
     "ChannelCounters", "HeartbeatMonitor", "Node", "NodeStopped", "PeerInfo", "Replier",
     "Requester", "Subscription", "utime_now",
 ]

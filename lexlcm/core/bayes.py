@@ -38,7 +38,6 @@ _TIE = 1e-12
 MAX_SWEEPS = 50  # re-assignment sweeps over the looks after a trial, at most
 NEW = -1  # the option "a behaviour not learnt yet"
 
-_lgamma = np.vectorize(math.lgamma, otypes=[float])
 
 
 def backed_off(counts: np.ndarray, kappa: float) -> np.ndarray:
@@ -49,12 +48,20 @@ def backed_off(counts: np.ndarray, kappa: float) -> np.ndarray:
         counts.sum(axis=2, keepdims=True) + kappa)
 
 
-def _log_dm(beta: np.ndarray, c: np.ndarray) -> float:
-    """Log Dirichlet-multinomial probability of the counts ``c`` (rows) under ``beta``:
-    the product of the sequential predictive probabilities, in any order."""
-    b, n = np.sum(beta, axis=-1), np.sum(c, axis=-1)
-    return float(np.sum(_lgamma(beta + c)) - np.sum(_lgamma(beta))
-                 - np.sum(_lgamma(b + n)) + np.sum(_lgamma(b)))
+def _sum_lgamma(x: np.ndarray) -> np.ndarray:
+    """``sum(lgamma(x))`` over the last axis, element by element (a few values per row,
+    where a ufunc's set-up would cost more than the values)."""
+    return np.add.reduce(np.array([math.lgamma(v) for v in x.ravel().tolist()]
+                                  ).reshape(x.shape), axis=-1)
+
+
+def _log_dm(beta: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Log Dirichlet-multinomial probability of the counts ``c`` under ``beta``, per row
+    (last axis: the outcomes): the product of the sequential predictive probabilities,
+    in any order."""
+    b, n = np.add.reduce(beta, axis=-1), np.add.reduce(c, axis=-1)
+    return (_sum_lgamma(beta + c) - _sum_lgamma(beta)
+            - _sum_lgamma(b[..., None] + n[..., None]) + _sum_lgamma(b[..., None]))
 
 
 def _base(counts: np.ndarray, kappa: float, top: np.ndarray | None = None) -> np.ndarray:
@@ -75,10 +82,20 @@ def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float,
     (:func:`_base` of the prior and the pairs before, backed off to ``top``, what the
     action does for behaviours in general): a behaviour not learnt yet pays for learning
     what an action does in its first pair and predicts it in the next."""
-    seen, total = prior.copy(), 0.0
-    for s, a in zip(*np.nonzero(data.sum(axis=2) > 0)):
-        total += _log_dm(prior[s, a] + kappa * _base(seen, kappa, top)[a], data[s, a])
-        seen[s, a] += data[s, a]
+    s, a = np.nonzero(data.sum(axis=2) > 0)  # the pairs, in this order
+    if not len(s):
+        return 0.0
+    k = prior.shape[2]
+    # what pair p's base counts: the prior's states of its action, and the data of the
+    # pairs of that action scored before it (those in lower states)
+    before = (np.arange(prior.shape[0])[None, :] < s[:, None])[:, :, None]
+    seen = prior[:, a].transpose(1, 0, 2) + data[:, a].transpose(1, 0, 2) * before
+    t = np.minimum(seen, 1.0).sum(axis=1)  # (pairs, K): row a of _base(seen, kappa, top)
+    base = (t + kappa * (1.0 / k if top is None else top[a])) / (
+        t.sum(axis=1, keepdims=True) + kappa)
+    total = 0.0
+    for v in _log_dm(prior[s, a] + kappa * base, data[s, a]).tolist():
+        total += v
     return total
 
 
@@ -420,7 +437,7 @@ class BayesianModules(BehaviorLearner):
         axis_round = [np.array([c[:-1].sum(), c[-1]]) for c in (module.starts, data.starts)]
         return (log_marginal(module.lost, data.lost, kappa, tops[0])
                 + log_marginal(module.bins, data.bins, kappa, tops[1])
-                + _log_dm(axis_round[0] + kappa / 2, axis_round[1]))
+                + float(_log_dm(axis_round[0] + kappa / 2, axis_round[1])))
 
     def _regate(self) -> None:
         """From the running trial's posterior: the module to act with, whether the look

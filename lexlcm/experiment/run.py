@@ -77,9 +77,18 @@ class Child:
         self.started.append(time.monotonic())
 
     def stop(self, timeout: float = 10.0) -> None:
-        if self.proc is None or self.proc.poll() is not None:
+        self.terminate()
+        self.wait(timeout)
+
+    def terminate(self) -> None:
+        """Ask the process to stop (SIGTERM), if it runs."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+
+    def wait(self, timeout: float = 10.0) -> None:
+        """Wait for the process to end; kill it after ``timeout`` seconds."""
+        if self.proc is None:
             return
-        self.proc.send_signal(signal.SIGTERM)
         try:
             self.proc.wait(timeout)
         except subprocess.TimeoutExpired:
@@ -287,7 +296,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             child.start(env)
         caregiver = children[-1]
         while True:
-            monitor.poll(0.2)
+            monitor.poll(0.05)
             if caregiver.proc.poll() == 0:
                 break
             for child in children:
@@ -308,8 +317,10 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
                                     f"{child.last_lines()} (log: {child.log_path})")
     finally:
         monitor.close()
+        for child in reversed(children):  # all at once: each shuts down on its own
+            child.terminate()
         for child in reversed(children):
-            child.stop()
+            child.wait()
         if recorder is not None:
             recorder.stop()
     summary_path = out / "summary.json"

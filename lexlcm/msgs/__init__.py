@@ -8,6 +8,8 @@ from .action_t import action_t as action_t
 from .camera_frame_t import camera_frame_t as camera_frame_t
 from .heartbeat_t import heartbeat_t as heartbeat_t
 from .label_answer_t import label_answer_t as label_answer_t
+from .label_batch_answer_t import label_batch_answer_t as label_batch_answer_t
+from .label_batch_query_t import label_batch_query_t as label_batch_query_t
 from .label_query_t import label_query_t as label_query_t
 from .label_t import label_t as label_t
 from .learner_status_t import learner_status_t as learner_status_t

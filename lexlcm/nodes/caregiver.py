@@ -49,6 +49,8 @@ from lexlcm.bus.node import (
     CAMERA,
     LABEL,
     LABEL_ANSWER,
+    LABEL_BATCH_ANSWER,
+    LABEL_BATCH_QUERY,
     LABEL_QUERY,
     LEARNER_STATUS,
     STEP_RESULT,
@@ -69,6 +71,7 @@ from lexlcm.experiment.protocol import (
 from lexlcm.msgs import (
     camera_frame_t,
     label_answer_t,
+    label_batch_answer_t,
     label_t,
     learner_status_t,
     step_result_t,
@@ -124,6 +127,12 @@ class Caregiver:
                                                retries=lcm_cfg["request_retries"],
                                                seq_field="query_id",
                                                reply_seq_field="query_id")
+        self.batch_queries = faults.PatientRequester(self.node, LABEL_BATCH_QUERY,
+                                                     LABEL_BATCH_ANSWER, label_batch_answer_t,
+                                                     timeout_s=self.cg["query_timeout_s"],
+                                                     retries=lcm_cfg["request_retries"],
+                                                     seq_field="query_id",
+                                                     reply_seq_field="query_id")
         #: digests of the test images the learner has answered about (named by digest after)
         self.images_seen_by_learner: set[str] = set()
         self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
@@ -490,9 +499,10 @@ class Caregiver:
         total: Counter[str] = Counter()
         paths: Counter[str] = Counter()
         names = images["names"]
+        replies = self.ask_names_seen(list(images["digests"]))
         for i in range(len(names)):
             name = str(names[i])
-            reply = self.ask_name(images["images"][i], images["digests"][i])
+            reply = replies.get(i) or self.ask_name(images["images"][i], images["digests"][i])
             total[name] += 1
             paths[reply["path"]] += 1
             if reply["word"] == str(images["labels"][i]):
@@ -504,6 +514,32 @@ class Caregiver:
                  "per_object": per_object, "paths": dict(paths)}
         self.record(event)
         return event
+
+    def ask_names_seen(self, digests: list[str]) -> dict[int, dict[str, Any]]:
+        """The learner's answers for the images among ``digests`` it has answered about
+        before, by index, in LABEL_BATCH_QUERY round trips (by digest alone). An image
+        the learner no longer holds (it restarted) is left out and forgotten here, so
+        that :meth:`ask_name` sends its pixels again."""
+        seen = [i for i, d in enumerate(digests) if d in self.images_seen_by_learner]
+        on_silence = self._silence(("learner",), "learner")
+        replies: dict[int, dict[str, Any]] = {}
+        for start in range(0, len(seen), conv.MAX_BATCH_IMAGES):
+            chunk = seen[start:start + conv.MAX_BATCH_IMAGES]
+            msg = self.batch_queries.request_patiently(
+                conv.batch_query_to_msg([digests[i] for i in chunk], 0), on_silence=on_silence)
+            answers = conv.batch_answer_from_msg(msg)
+            if len(answers) != len(chunk):  # malformed: these images are asked one by one
+                self.counters["bad_batch_answers"] += 1
+                log.warning("%s: query %d has %d answers for %d images; asking them one by "
+                            "one", self.node.full_channel(LABEL_BATCH_ANSWER), msg.query_id,
+                            len(answers), len(chunk))
+                continue
+            for i, answer in zip(chunk, answers):
+                if answer["image_unknown"]:
+                    self.images_seen_by_learner.discard(digests[i])
+                else:
+                    replies[i] = answer
+        return replies
 
     def ask_name(self, rgb: np.ndarray, digest: str) -> dict[str, Any]:
         """The learner's answer for one test image (a LABEL_QUERY round trip).

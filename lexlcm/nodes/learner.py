@@ -12,7 +12,8 @@ Subscribes, converts (:mod:`lexlcm.bus.conversions`), calls the core, publishes:
   learnt once per seq among the last :data:`LABEL_SEQ_WINDOW` learnt (in the
   checkpoint), in whatever order seqs come: a forged label of seq 2^63-1 is learnt
   as one (wrong) word and shuts nothing (docs/security.md).
-* LABEL_QUERY -> ``answer`` -> LABEL_ANSWER (idempotent by query id).
+* LABEL_QUERY -> ``answer`` -> LABEL_ANSWER (idempotent by query id); LABEL_BATCH_QUERY
+  (images sent before, by digest) -> one answer each -> LABEL_BATCH_ANSWER.
 
 The world and the hardware driver look the same from here (PROTOCOL.md): frames are
 kept in a ring by ``frame_seq`` and looked up by the seq a message names.
@@ -54,6 +55,8 @@ from lexlcm.bus.node import (
     CAMERA,
     LABEL,
     LABEL_ANSWER,
+    LABEL_BATCH_ANSWER,
+    LABEL_BATCH_QUERY,
     LABEL_QUERY,
     LEARNER_STATUS,
     STEP_RESULT,
@@ -70,6 +73,7 @@ from lexlcm.errors import CheckpointError, MessageError, TransportError
 from lexlcm.msgs import (
     action_t,
     camera_frame_t,
+    label_batch_query_t,
     label_query_t,
     label_t,
     step_result_t,
@@ -177,6 +181,10 @@ class LearnerNode:
         n.subscribe(LABEL, label_t, self._on_label, queue="deep")
         self.replier = Replier(n, LABEL_QUERY, label_query_t, LABEL_ANSWER, self._on_query,
                                seq_field="query_id", reply_seq_field="query_id", cache_size=16)
+        self.batch_replier = Replier(n, LABEL_BATCH_QUERY, label_batch_query_t,
+                                     LABEL_BATCH_ANSWER, self._on_batch_query,
+                                     seq_field="query_id", reply_seq_field="query_id",
+                                     cache_size=4)
         self.actions = faults.PatientRequester(n, ACTION, STEP_RESULT, step_result_t,
                                                timeout_s=self.request_timeout_s,
                                                retries=self.request_retries)
@@ -239,6 +247,26 @@ class LearnerNode:
                 while len(self.percepts) > PERCEPT_MEMORY:
                     self.percepts.popitem(last=False)
         return conv.answer_to_msg(self.learner.answer_percept(percept), query_id)
+
+    def _on_batch_query(self, msg: label_batch_query_t):
+        try:
+            query_id, digests = conv.batch_query_from_msg(
+                msg, channel=self.node.full_channel(LABEL_BATCH_QUERY))
+        except MessageError as e:
+            self.counters["bad_queries"] += 1
+            log.warning("%s", e)
+            return None
+        self.counters["queries"] += len(digests)
+        answers = []
+        for digest in digests:
+            percept = self.percepts.get(digest)
+            if percept is None:
+                self.counters["unknown_images"] += 1
+                answers.append(conv.unknown_image_to_msg(query_id))
+                continue
+            self.percepts.move_to_end(digest)
+            answers.append(conv.answer_to_msg(self.learner.answer_percept(percept), query_id))
+        return conv.batch_answer_to_msg(answers, query_id)
 
     # ---------------------------------------------------------------- helpers
     def image(self, frame_seq: int):

@@ -40,6 +40,8 @@ from lexlcm.bus.node import (
     CAMERA,
     LABEL,
     LABEL_ANSWER,
+    LABEL_BATCH_ANSWER,
+    LABEL_BATCH_QUERY,
     LABEL_QUERY,
     LEARNER_STATUS,
     STEP_RESULT,
@@ -55,6 +57,8 @@ from lexlcm.msgs import (
     action_t,
     camera_frame_t,
     label_answer_t,
+    label_batch_answer_t,
+    label_batch_query_t,
     label_query_t,
     label_t,
     learner_status_t,
@@ -207,15 +211,17 @@ class RecordedRun:
     Attributes:
         trials: the world's trials (:func:`read_recorded_trials`).
         script: ``("trial", trial_id)``, ``("label", label_t)`` and
-            ``("query", label_query_t)`` in the order the log has them (first
-            copies only: retries are left out).
-        answers: the recorded learner's LABEL_ANSWER per query id.
+            ``("query", (label_query_t, key))`` in the order the log has them (first
+            copies only: retries are left out); a LABEL_BATCH_QUERY is one query per
+            image it names, each a digest-only ``label_query_t``.
+        answers: the recorded learner's answer per query key: ``query_id`` for a
+            LABEL_ANSWER, ``(query_id, i)`` for the i-th answer of a LABEL_BATCH_ANSWER.
         frames: the camera frames the labels name, by frame seq.
     """
 
     trials: list[RecordedTrial]
     script: list[tuple[str, Any]]
-    answers: dict[int, label_answer_t]
+    answers: dict[Any, label_answer_t]
     frames: dict[int, camera_frame_t]
 
 
@@ -224,10 +230,14 @@ def read_recorded_run(log: str | Path, prefix: str = "") -> RecordedRun:
     from lexlcm.tools.logtools import iter_log
 
     trials = read_recorded_trials(log, prefix)
+    from lexlcm.bus.conversions import query_to_msg
+
     types = {TRIAL_EVENT: trial_event_t, LABEL: label_t, LABEL_QUERY: label_query_t,
-             LABEL_ANSWER: label_answer_t, CAMERA: camera_frame_t}
+             LABEL_ANSWER: label_answer_t, LABEL_BATCH_QUERY: label_batch_query_t,
+             LABEL_BATCH_ANSWER: label_batch_answer_t, CAMERA: camera_frame_t}
     script: list[tuple[str, Any]] = []
-    answers: dict[int, label_answer_t] = {}
+    answers: dict[Any, label_answer_t] = {}
+    batches: set[int] = set()
     frames: dict[int, camera_frame_t] = {}
     started: set[int] = set()
     labels: set[int] = set()
@@ -253,9 +263,16 @@ def read_recorded_run(log: str | Path, prefix: str = "") -> RecordedRun:
             script.append(("label", msg))
         elif channel == LABEL_QUERY and msg.query_id not in queries:
             queries.add(int(msg.query_id))
-            script.append(("query", msg))
+            script.append(("query", (msg, int(msg.query_id))))
+        elif channel == LABEL_BATCH_QUERY and msg.query_id not in batches:
+            batches.add(int(msg.query_id))
+            script += [("query", (query_to_msg(None, 0, digest=digest), (int(msg.query_id), i)))
+                       for i, digest in enumerate(msg.image_digests)]
         elif channel == LABEL_ANSWER:
             answers.setdefault(int(msg.query_id), msg)
+        elif channel == LABEL_BATCH_ANSWER:
+            for i, answer in enumerate(msg.answers):
+                answers.setdefault((int(msg.query_id), i), answer)
     return RecordedRun(trials=trials, script=script, answers=answers,
                        frames={k: v for k, v in frames.items() if k in label_frames})
 
@@ -348,11 +365,12 @@ def replay_run(run: RecordedRun, learner_node: Any, world: LogWorld, *,
                 learner_node.serve_once()
             report.labels += 1
         else:
-            recorded = run.answers.get(int(item.query_id))
-            digest = item.image_digest
+            asked, key = item
+            recorded = run.answers.get(key)
+            digest = asked.image_digest
             known = test_images.get(digest) if test_images and digest else None
-            if item.frame.data:
-                query = copy.copy(item)
+            if asked.frame.data:
+                query = copy.copy(asked)
             elif known is not None:
                 query = query_to_msg(known[0], 0, digest=digest)
             else:

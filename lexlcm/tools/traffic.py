@@ -35,7 +35,8 @@ from lexlcm import msgs
 DEFAULT_RATES: dict[str, float] = {
     "CAMERA": 30.0, "ACTION": 20.0, "STEP_RESULT": 20.0, "HEARTBEAT": 10.0,
     "TRIAL_EVENT": 5.0, "WORLD_CONTROL": 5.0, "LABEL": 5.0, "LABEL_QUERY": 5.0,
-    "LABEL_ANSWER": 5.0, "LEARNER_STATUS": 5.0,
+    "LABEL_ANSWER": 5.0, "LABEL_BATCH_QUERY": 1.0, "LABEL_BATCH_ANSWER": 1.0,
+    "LEARNER_STATUS": 5.0,
 }
 #: Sample camera frames: the FireFly2's 320x240, RGB.
 FRAME_WIDTH, FRAME_HEIGHT = 320, 240
@@ -100,6 +101,17 @@ def sample_message(msg_type: type, i: int = 0, *, seq_start: int = 0) -> Any:
         m.n_behavior_outputs = len(m.behavior_outputs)
         m.label_outputs = [0.2, 0.4, 0.5, -0.0]
         m.n_label_outputs = len(m.label_outputs)
+    elif name == "label_batch_query_t":
+        m.query_id = seq
+        m.image_digests = [f"{i:08x}{k:024x}" for k in range(1 + i % 3)]
+        m.n_images = len(m.image_digests)
+    elif name == "label_batch_answer_t":
+        m.query_id = seq
+        m.answers = [sample_message(msgs.label_answer_t, i + k, seq_start=seq_start)
+                     for k in range(1 + i % 3)]
+        for answer in m.answers:
+            answer.query_id = seq
+        m.n_answers = len(m.answers)
     elif name == "label_query_t":
         m.query_id = seq
         m.frame = _frame(i, 64, 48)

@@ -20,8 +20,8 @@ def test_c_decodes_every_type_field_for_field(tmp_path):
                            "--keep", str(tmp_path / "build")],
                           capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    # 10 types decoded; the truncated frame refused by C and Python alike
-    assert "11 events, 10 decoded by C and Python" in proc.stdout
+    # 12 types decoded; the truncated frame refused by C and Python alike
+    assert "13 events, 12 decoded by C and Python" in proc.stdout
     assert "1 refused by both" in proc.stdout and "0 mismatches" in proc.stdout
     assert (tmp_path / "build" / "lexlcm_msgs_camera_frame_t.c").exists()  # lcm-gen's own code
 

@@ -20,7 +20,8 @@ from lexlcm.tools.traffic import sample_message
 # after utime (8 bytes) which follows the 8-byte fingerprint: offset 16 for all.
 EXPECTED_SEQ_FIELD = {
     "action_t": "seq", "camera_frame_t": "frame_seq", "heartbeat_t": "seq",
-    "label_answer_t": "query_id", "label_query_t": "query_id", "label_t": "seq",
+    "label_answer_t": "query_id", "label_batch_answer_t": "query_id",
+    "label_batch_query_t": "query_id", "label_query_t": "query_id", "label_t": "seq",
     "learner_status_t": "seq", "step_result_t": "seq", "trial_event_t": "seq",
     "world_control_t": "seq",
 }
