@@ -172,8 +172,8 @@ def validate_config(config) -> dict[str, Any]:
 
 #: LCM refuses channel names longer than this (``LCM_MAX_CHANNEL_NAME_LENGTH``).
 LCM_MAX_CHANNEL_CHARS = 63
-#: The longest channel name of :mod:`lexlcm.bus.node` (``LEARNER_STATUS``), without prefix.
-LONGEST_CHANNEL_CHARS = 14
+#: The longest channel name of :mod:`lexlcm.bus.node` (``LABEL_BATCH_ANSWER``), without prefix.
+LONGEST_CHANNEL_CHARS = 18
 #: An object whose colour is this close to the carpet's (largest of |dr|, |dg|, |db|)
 #: can hardly be told from it by colour (the learner finds objects as non-carpet pixels).
 CARPET_LIKE = 0.08

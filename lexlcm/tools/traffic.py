@@ -35,7 +35,7 @@ from lexlcm import msgs
 DEFAULT_RATES: dict[str, float] = {
     "CAMERA": 30.0, "ACTION": 20.0, "STEP_RESULT": 20.0, "HEARTBEAT": 10.0,
     "TRIAL_EVENT": 5.0, "WORLD_CONTROL": 5.0, "LABEL": 5.0, "LABEL_QUERY": 5.0,
-    "LABEL_ANSWER": 5.0, "LABEL_BATCH_QUERY": 1.0, "LABEL_BATCH_ANSWER": 1.0,
+    "LABEL_ANSWER": 5.0, "LABEL_BATCH_QUERY": 5.0, "LABEL_BATCH_ANSWER": 5.0,
     "LEARNER_STATUS": 5.0,
 }
 #: Sample camera frames: the FireFly2's 320x240, RGB.

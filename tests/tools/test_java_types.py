@@ -23,7 +23,7 @@ def test_jar_builds_and_lcm_spy_type_database_resolves_every_type(tmp_path):
     proc = subprocess.run([PYTHON, str(REPO / "tools" / "build_java_types.py"), "--out", str(jar),
                            "--check"], capture_output=True, text=True, timeout=300, cwd=REPO)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "10 of 10 resolved by fingerprint" in proc.stdout
+    assert "12 of 12 resolved by fingerprint" in proc.stdout
     assert "0 mismatches" in proc.stdout
     listing = subprocess.run(["jar", "tf", str(jar)], capture_output=True, text=True).stdout
     assert "lexlcm/msgs/camera_frame_t.class" in listing.splitlines()
@@ -40,7 +40,7 @@ def test_headless_check_notices_a_type_missing_from_the_jar(tmp_path):
             shutil.copy(source, lcm_dir)
     jar = tool.build_jar(tmp_path / "partial.jar", lcm_dir=lcm_dir)
     problems, counts = tool.headless_check(jar)
-    assert counts["resolved"] == 9
+    assert counts["resolved"] == 11
     assert any(p.startswith("label_t (fingerprint") and "resolved to '-'" in p for p in problems)
 
 

@@ -44,20 +44,23 @@ def _info(log: Path) -> dict:
 
 
 def test_record_keeps_the_evaluation_images_out(run_log, tmp_path):
-    """`--record` leaves out the label queries that carry pixels; `--record-all` keeps them."""
+    """`--record` leaves out the label queries that carry pixels (the first evaluation's);
+    the later evaluations' batch queries, digests only, are kept; `--record-all` keeps all."""
     info = _info(run_log)
     (prefix,) = {name.rpartition("/")[0] + "/" for name in info["channels"]}
-    queries = info["channels"][prefix + "LABEL_QUERY"]
-    assert queries["count"] > 0
-    assert queries["bytes"] / queries["count"] < 1000  # digests only, no 230 kB images
+    assert prefix + "LABEL_QUERY" not in info["channels"]  # each one carried an image
+    batches = info["channels"][prefix + "LABEL_BATCH_QUERY"]
+    assert batches["count"] > 0
+    assert batches["bytes"] / batches["count"] < 1000  # digests only, no 230 kB images
+    assert info["channels"][prefix + "LABEL_ANSWER"]["count"] > 0
     recorder_log = (run_log.parent / "recorder.log").read_text()
     assert "larger than 65536 bytes left out" in recorder_log
     full = _info(_recorded_run(tmp_path, 7687, "--record-all"))
     (full_prefix,) = {name.rpartition("/")[0] + "/" for name in full["channels"]}
     full_queries = full["channels"][full_prefix + "LABEL_QUERY"]
     # the first evaluation sends each of its test images once, with pixels
-    assert full_queries["bytes"] > 100_000
-    assert full_queries["count"] > queries["count"]
+    assert full_queries["bytes"] / full_queries["count"] > 100_000
+    assert full["channels"][full_prefix + "LABEL_BATCH_QUERY"]["count"] == batches["count"]
 
 
 def test_readme_echo_and_replay_find_the_runs_channels(run_log):
