@@ -76,9 +76,9 @@ WORLD_PARAMS: dict[str, Param] = {
                              item=float),
     "light_ambient": Param(float, 0.6, "ambient light coefficient", low=0.0, high=1.0),
     "light_diffuse": Param(float, 0.45, "diffuse light coefficient", low=0.0, high=1.0),
-    "split_render": Param(bool, False, "draw each frame as two halves at once, the bottom one "
-                          "in a worker process (the same pixels), when the world may run on "
-                          "two CPUs or more"),
+    "split_render": Param(bool, False, "draw each frame as two halves, the bottom one in a "
+                          "worker process at the same time when the world may run on two CPUs "
+                          "or more, else one after the other (the same pixels either way)"),
     # --- trial (section 3.3)
     "reward_scale": Param(float, 1.0, "reward per metre of object displacement",
                           low=0.0, low_open=True, high=1000.0),

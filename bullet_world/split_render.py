@@ -3,13 +3,17 @@
 PyBullet's CPU renderer (``ER_TINY_RENDERER``) costs most of a world step, and
 in the experiment's lockstep nothing else runs while it draws. A frame drawn as
 two half-height images, each with the projection matrix that maps its half of
-the view onto the whole of a half-height viewport, is the same frame, pixel for
-pixel (``tests/world/test_split_render.py`` checks it on frames of every
-object). So :class:`SplitRenderer` keeps a worker process with a scene of its
-own (the same floor, object and robot, built the same way, never simulated),
-puts that scene into the world's state before each frame (every body's base
-pose and joint positions: what the renderer reads), and draws the bottom half
-there while the world draws the top half.
+the view onto the whole of a half-height viewport, is the whole frame but for a
+rare pixel on a triangle's edge, where the half projection's rounding puts the
+pixel's centre on the other side of the edge (of 86 frames of the new objects, 2
+differed in one pixel each). So :class:`SplitRenderer` keeps a worker process
+with a scene of its own (the same floor, object and robot, built the same way,
+never simulated), puts that scene into the world's state before each frame
+(every body's base pose and joint positions: what the renderer reads), and draws
+the bottom half there while the world draws the top half; a world that may run
+on one CPU only draws the same two halves itself (:func:`render_halves`), so that
+its pixels do not depend on how many CPUs it has
+(``tests/world/test_split_render.py``).
 
 The worker is a spawned process (never a fork of a process with LCM threads);
 the state and the pixels pass through shared memory, and two bytes through a
@@ -29,7 +33,8 @@ from bullet_world.bodies import build_floor, build_object, build_robot
 from bullet_world.config import WorldConfig
 from bullet_world.object_set import ObjectSet
 
-__all__ = ["SplitRenderer", "half_projection", "render_rows", "scene_state"]
+__all__ = ["SplitRenderer", "half_projection", "render_halves", "render_rows",
+           "scene_state"]
 
 #: Body base pose (position 3, quaternion 4) and up to this many joint positions.
 MAX_JOINTS = 32
@@ -57,6 +62,12 @@ def render_rows(view: Any, config: WorldConfig, top: bool, *, client: int) -> np
         lightDiffuseCoeff=config.light_diffuse, lightSpecularCoeff=0.0, shadow=0,
         renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
     return np.asarray(rgba, dtype=np.uint8).reshape(rows, view.width, 4)[:, :, :3]
+
+
+def render_halves(view: Any, config: WorldConfig, *, client: int) -> np.ndarray:
+    """The frame as :class:`SplitRenderer` draws it, both halves in this process."""
+    return np.concatenate([render_rows(view, config, top=True, client=client),
+                           render_rows(view, config, top=False, client=client)])
 
 
 def scene_state(client: int) -> np.ndarray:

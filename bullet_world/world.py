@@ -163,6 +163,27 @@ class _Trial:
     aim: np.random.Generator | None = None
 
 
+def _resist(resistance: tuple[int, float, float, float], client: int) -> None:
+    """Rolling resistance: a force ``rolling_friction * m * g`` against the object's motion
+    (``resistance`` from :meth:`World._resistance`).
+
+    Bullet's own rolling friction clamps the resisting torque about two floor axes
+    fixed in the world, so a rolling object stops up to twice as soon when it rolls
+    diagonally to them; this force is the same in every direction. It never reverses
+    the motion within a step. For a sliding object it is a small addition to Coulomb
+    friction (0.03 against 0.48).
+    """
+    body, mass, limit, dt = resistance
+    (vx, vy, _), _ = p.getBaseVelocity(body, physicsClientId=client)
+    speed = math.hypot(vx, vy)
+    if speed < 1e-6:
+        return
+    force = min(limit, mass * speed / dt)
+    position, _ = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    p.applyExternalForce(body, -1, [-force * vx / speed, -force * vy / speed, 0.0], position,
+                         p.WORLD_FRAME, physicsClientId=client)
+
+
 def _wrap(angle: float) -> float:
     """An angle in radians wrapped into ``[-pi, pi)``."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
@@ -256,8 +277,11 @@ class World:
         self.seed = int(seed)
         self.client = p.connect(p.DIRECT)
         self._split = None
+        self._resistance_of: Any = None
+        self._resistance_values: tuple[int, float, float, float] | None = None
         # a second core to draw on: this process may run on two CPUs or more (a sweep
-        # that runs one experiment per core pins each to one, and then it would not pay)
+        # that runs one experiment per core pins each to one, and then it would not pay:
+        # render() draws the same two halves itself)
         if self.config.split_render and len(os.sched_getaffinity(0)) >= 2:
             from bullet_world.split_render import SplitRenderer
 
@@ -411,6 +435,10 @@ class World:
         self._frames += 1
         if self._split is not None:
             return self._split.render(self._camera(), self.client)
+        if self.config.split_render:  # on one CPU: the same halves, one after the other
+            from bullet_world.split_render import render_halves
+
+            return render_halves(self._camera(), self.config, client=self.client)
         return cam.render(self._camera(), self.config, client=self.client)
 
     def ground_truth(self) -> GroundTruth:
@@ -495,37 +523,35 @@ class World:
 
     def _simulate(self, n: int, each: Callable[[int], bool] | None = None) -> int:
         """Run up to ``n`` physics steps; ``each(i)`` returning True stops early."""
+        c, resistance = self.client, self._resistance()
         for i in range(n):
-            self._apply_rolling_resistance()
-            p.stepSimulation(physicsClientId=self.client)
+            if resistance is not None:
+                _resist(resistance, c)
+            p.stepSimulation(physicsClientId=c)
             self._physics_steps += 1
             if each is not None and each(i):
                 return i + 1
         return n
 
-    def _apply_rolling_resistance(self) -> None:
-        """Rolling resistance: a force ``rolling_friction * m * g`` against the object's motion.
-
-        Bullet's own rolling friction clamps the resisting torque about two
-        floor axes fixed in the world, so a rolling object stops up to twice as
-        soon when it rolls diagonally to them; this force is the same in every
-        direction. It never reverses the motion within a step. For a sliding
-        object it is a small addition to Coulomb friction (0.03 against 0.48).
-        """
+    def _resistance(self) -> tuple[int, float, float, float] | None:
+        """``(body, m, rolling_friction * m * g, time step)`` of the object for
+        :func:`_resist` (None: no object, or one without rolling resistance); kept per
+        object, since the physics loop asks before every step."""
         obj = self._object
         if obj is None or obj.spec.rolling_friction == 0.0:
-            return
-        c = self.client
-        (vx, vy, _), _ = p.getBaseVelocity(obj.body, physicsClientId=c)
-        speed = math.hypot(vx, vy)
-        if speed < 1e-6:
-            return
-        mass = obj.total_mass
-        force = min(obj.spec.rolling_friction * mass * self.config.gravity_m_s2,
-                    mass * speed / self.config.time_step_s)
-        position, _ = p.getBasePositionAndOrientation(obj.body, physicsClientId=c)
-        p.applyExternalForce(obj.body, -1, [-force * vx / speed, -force * vy / speed, 0.0],
-                             position, p.WORLD_FRAME, physicsClientId=c)
+            return None
+        if self._resistance_of is not obj:
+            mass = obj.total_mass
+            self._resistance_of = obj
+            self._resistance_values = (obj.body, mass, obj.spec.rolling_friction * mass
+                                       * self.config.gravity_m_s2, self.config.time_step_s)
+        return self._resistance_values
+
+    def _apply_rolling_resistance(self) -> None:
+        """Rolling resistance on the object for the next physics step (:func:`_resist`)."""
+        resistance = self._resistance()
+        if resistance is not None:
+            _resist(resistance, self.client)
 
     # ------------------------------------------------------------------ state
 

@@ -643,13 +643,17 @@ class HeartbeatMonitor:
         node: the node to subscribe on (its clock decides what "recently" means).
         timeout_s: a peer is alive if heard within this many seconds.
         channel: heartbeat channel (without prefix).
+        on_peer: called with a peer's name when it is first heard and when it
+            restarted (a node that answers newcomers at once, not at its next period).
     """
 
-    def __init__(self, node: Node, *, timeout_s: float = 3.0, channel: str = HEARTBEAT):
+    def __init__(self, node: Node, *, timeout_s: float = 3.0, channel: str = HEARTBEAT,
+                 on_peer: Callable[[str], None] | None = None):
         if timeout_s <= 0:
             raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
         self.node = node
         self.timeout_s = timeout_s
+        self.on_peer = on_peer
         self._peers: dict[str, PeerInfo] = {}
         self.subscription = node.subscribe(channel, heartbeat_t, self._on_heartbeat)
 
@@ -658,11 +662,15 @@ class HeartbeatMonitor:
         known = self._peers.get(msg.node)
         if known is None:
             self._peers[msg.node] = PeerInfo(now, msg)
-            return
-        if msg.pid != known.heartbeat.pid or msg.seq < known.heartbeat.seq:
-            known.restarts += 1
-        known.last_heard = now
-        known.heartbeat = msg
+        else:
+            restarted = msg.pid != known.heartbeat.pid or msg.seq < known.heartbeat.seq
+            known.restarts += restarted
+            known.last_heard = now
+            known.heartbeat = msg
+            if not restarted:
+                return
+        if self.on_peer is not None:
+            self.on_peer(msg.node)
 
     def is_alive(self, name: str) -> bool:
         """True if ``name`` was heard within ``timeout_s`` of the node's clock."""

@@ -35,8 +35,9 @@ learner:
   label_policy: {type: behavior_first, w_limit: 0.0}
 
 world:
-  # Each frame is drawn as two halves at once, the bottom one in a worker process: the
-  # same pixels (tests/world/test_split_render.py) in about half the time on two cores.
+  # Each frame is drawn as two halves, the bottom one in a worker process at the same
+  # time: about half the time on two cores. On one CPU the world draws both halves
+  # itself, so the pixels do not depend on the CPUs (tests/world/test_split_render.py).
   split_render: true
 
 experiment:

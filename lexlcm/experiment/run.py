@@ -30,12 +30,14 @@ checkpoint with one line (and names the previous good one) before starting anyth
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -294,6 +296,10 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             time.sleep(0.3)
         for child in children:
             child.start(env)
+        # matplotlib takes half a second to load: it loads while this process waits
+        plotting = threading.Thread(target=importlib.import_module,
+                                    args=("lexlcm.experiment.plots",), daemon=True)
+        plotting.start()
         caregiver = children[-1]
         while True:
             monitor.poll(0.05)
@@ -330,6 +336,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
     summary["wall_seconds"] = round(time.monotonic() - t0, 3)
     summary["restarts"] = {c.name: c.restarts for c in children}
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    plotting.join()
     from lexlcm.experiment.plots import plot_results
 
     plot_results(out)

@@ -564,16 +564,16 @@ class Caregiver:
         t0 = time.monotonic()
         self.out.mkdir(parents=True, exist_ok=True)
         done = read_events(self.events_path) if self.events_path.exists() else []
+        exp = self.exp
+        images = self.test_images() if exp["phase3_trials"] >= 0 and exp["new_objects"] else None
         self.wait_for_peers()
         done = self.reconcile(done)
-        exp = self.exp
         schedule1 = phase1_schedule(exp["training_objects"], exp["phase1_blocks"],
                                     exp["phase1_trials"],
                                     self.rng if exp["phase1_shuffle_rounds"] else None)
         schedule2 = phase2_schedule(exp["training_objects"], exp["phase2_repetitions"], self.rng)
         schedule3 = phase3_schedule(exp["new_objects"], exp["phase3_trials"], exp["phase3_order"],
                                     self.rng)
-        images = self.test_images() if exp["phase3_trials"] >= 0 and exp["new_objects"] else None
         finished_trials = {e["trial"] for e in done if e["event"] == "trial"}
         self.modules_recorded = next((int(e["n_modules"]) for e in reversed(done)
                                       if e["event"] == "trial"), 0)

@@ -188,7 +188,9 @@ class LearnerNode:
         self.actions = faults.PatientRequester(n, ACTION, STEP_RESULT, step_result_t,
                                                timeout_s=self.request_timeout_s,
                                                retries=self.request_retries)
-        self.monitor = HeartbeatMonitor(n, timeout_s=lcm_cfg["peer_timeout_s"])
+        # a caregiver that starts (or restarts) gets the status at once, not within 1 s
+        self.monitor = HeartbeatMonitor(n, timeout_s=lcm_cfg["peer_timeout_s"],
+                                        on_peer=lambda name: self.publish_status())
         n.add_counter_source(lambda: {f"learner:{k}": v for k, v in self.counters.items()})
         n.state = faults.STATE_IDLE
 

@@ -22,30 +22,67 @@ def test_half_projections_map_each_half_onto_a_whole_viewport():
     assert list(top @ [0.3, 0.7, 0.2, 1.0])[::2] == [0.3, 0.2]
 
 
-def test_split_frames_equal_whole_frames_pixel_for_pixel():
-    whole = World(seed=4)
-    split = World({"split_render": True}, seed=4)
+def _frames(world: World) -> list[np.ndarray]:
+    """First frames and three steps of a trial of every object, a presentation, and
+    (with seed 1) a frame whose halves differ from the whole in one edge pixel."""
+    frames = []
+    for i, name in enumerate(o.name for o in world.objects.objects):
+        frames.append(world.start_trial(name, i).rgb)
+        for action in (0, 1, 2):
+            if not world.trial_active:
+                break
+            frames.append(world.step(action).rgb)
+    frames.append(world.present("car", 3).rgb)
+    frames.append(world.start_trial("new_ball", 60).rgb)
+    return frames
+
+
+#: A subprocess on one CPU: a world with split_render draws the halves itself.
+_ONE_CPU = ("import os, sys, numpy as np; os.sched_setaffinity(0, [min(os.sched_getaffinity(0))]); "
+            "sys.path.insert(0, {tests!r}); from test_split_render import _frames; "
+            "from bullet_world.world import World; w = World({{'split_render': True}}, seed=1); "
+            "assert w._split is None; np.save({out!r}, np.stack(_frames(w))); w.close()")
+
+
+def test_split_frames_are_the_same_on_one_cpu_and_on_two(tmp_path):
+    """The worker's halves and the halves drawn one after the other are one frame."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs two CPUs for the worker")
+    out = tmp_path / "one_cpu.npy"
+    subprocess.run([sys.executable, "-c", _ONE_CPU.format(tests=str(Path(__file__).parent),
+                                                          out=str(out))],
+                   check=True, timeout=300)
+    split = World({"split_render": True}, seed=1)
     try:
-        frames = 0
-        names = [o.name for o in whole.objects.objects]
-        for i, name in enumerate(names):
-            a = whole.start_trial(name, i).rgb
-            b = split.start_trial(name, i).rgb
-            assert np.array_equal(a, b), name
-            for action in (0, 1, 2):
-                if not whole.trial_active:
-                    break
-                a = whole.step(action).rgb
-                b = split.step(action).rgb
-                assert np.array_equal(a, b), (name, action)
-                frames += 1
-        a = whole.present("car", 3).rgb
-        assert np.array_equal(a, split.present("car", 3).rgb)
-        assert frames >= 16 and split.frames_rendered == whole.frames_rendered
+        assert split._split is not None
+        frames = _frames(split)
+    finally:
+        split.close()
+    split.close()  # idempotent
+    one_cpu = np.load(out)
+    assert len(frames) == len(one_cpu) >= 17
+    for i, (a, b) in enumerate(zip(frames, one_cpu)):
+        assert np.array_equal(a, b), i
+
+
+def test_split_frames_differ_from_whole_ones_in_a_rare_edge_pixel_at_most():
+    """Why a world on one CPU draws the halves too: a whole frame is not always the same."""
+    whole = World(seed=1)
+    split = World({"split_render": True}, seed=1)
+    try:
+        pairs = list(zip(_frames(whole), _frames(split)))
+        assert split.frames_rendered == whole.frames_rendered == len(pairs)
     finally:
         whole.close()
         split.close()
-    split.close()  # idempotent
+    differing = [int((a != b).any(axis=2).sum()) for a, b in pairs]
+    assert max(differing) <= 2, differing
+    assert 1 <= sum(d > 0 for d in differing) <= len(pairs) // 4, differing
 
 
 def test_a_world_kept_on_one_cpu_draws_frames_whole(tmp_path):
