@@ -9,8 +9,10 @@ behaviour learning, phase 2 label teaching, phase 3 new objects with the
 evaluations, and the end (stopping the processes, the plots).
 
 The test images are cached per machine (``lexlcm.experiment.testimages``); the
-benchmark uses a cache of its own that starts empty, so the first run renders
-them and the later ones read them, as a user's runs do.
+benchmark uses a cache of its own that starts empty. Its first run of this checkout
+renders them into it, as a machine's first run does: it is printed, and left out of
+the median, which is that of the runs after it, as every run after a machine's
+first is.
 
 ``--baseline REV`` also runs a git revision of this checkout (in a temporary
 worktree, with this environment's libraries) and alternates the two, so that both
@@ -125,6 +127,10 @@ def main(argv=None) -> int:
         try:
             print(f"lexlcm run {' '.join(cmd_args)}: {args.repeats} runs each, wall seconds "
                   f"(phases: {', '.join(PHASES)})", flush=True)
+            first = one_run(sys.executable, cmd_args, env, tmp / "first")
+            print(show("this checkout, first", first)
+                  + " renders the test images into the empty cache; not in the median",
+                  flush=True)
             runs: dict[str, list[dict[str, float]]] = {name: [] for name in variants}
             for i in range(args.repeats):
                 for k, (name, python) in enumerate(variants.items()):
