@@ -544,6 +544,44 @@ def test_heartbeat_monitor_notices_a_restart(fake_clock):
     assert not monitor.is_alive("world")
 
 
+def test_heartbeat_monitor_tells_of_a_new_peer_and_of_a_restart_only(fake_clock):
+    lc = lcm.LCM("memq://")
+    node = Node("learner", lc=lc, clock=fake_clock, heartbeat_period_s=None)
+    heard: list[str] = []
+    HeartbeatMonitor(node, timeout_s=2.0, on_peer=heard.append)
+    for name, seq, pid in (("caregiver", 0, 100), ("caregiver", 1, 100), ("world", 0, 7),
+                           ("caregiver", 2, 100), ("caregiver", 0, 101), ("world", 1, 7)):
+        beat = heartbeat_t()
+        beat.node, beat.seq, beat.pid = name, seq, pid
+        node.publish(HEARTBEAT, beat)
+        node.spin_once(0)
+
+    assert heard == ["caregiver", "world", "caregiver"]  # first heard, first heard, restarted
+
+
+def test_learner_node_answers_a_new_caregiver_with_its_status_at_once():
+    """The caregiver waits for the learner's status before anything else: a learner that
+    started first tells a caregiver that appears without waiting for its next period."""
+    from lexlcm.bus.node import LEARNER_STATUS
+    from lexlcm.config.loader import load_config
+    from lexlcm.msgs import learner_status_t
+    from lexlcm.nodes.learner import LearnerNode
+
+    lc = lcm.LCM("memq://")
+    learner = LearnerNode(load_config(None), node=Node("learner", lc=lc,
+                                                       heartbeat_period_s=None))
+    caregiver = Node("caregiver", lc=lc, heartbeat_period_s=None)
+    statuses: list[int] = []
+    caregiver.subscribe(LEARNER_STATUS, learner_status_t, lambda ch, m: statuses.append(m.seq))
+    caregiver.publish_heartbeat()
+    caregiver.spin_once(0)
+    assert len(statuses) == 1
+    caregiver.publish_heartbeat()  # heard before: no status for it
+    caregiver.spin_once(0)
+    assert len(statuses) == 1
+    learner.node.close()
+
+
 def test_prefixes_isolate_channels_and_names_are_not_patterns():
     lc = lcm.LCM("memq://")
     robot1 = Node("a", lc=lc, prefix="robot1/", heartbeat_period_s=None)

@@ -39,7 +39,6 @@ MAX_SWEEPS = 50  # re-assignment sweeps over the looks after a trial, at most
 NEW = -1  # the option "a behaviour not learnt yet"
 
 
-
 def backed_off(counts: np.ndarray, kappa: float) -> np.ndarray:
     """Posterior means ``(S, A, K)`` of ``counts`` ``(S, A, K)``:
     ``(N[s,a,k] + kappa base[a,k]) / (n[s,a] + kappa)`` (:func:`_base`), a pair tried
