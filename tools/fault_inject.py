@@ -633,7 +633,8 @@ def garbage(workdir: Path, n: int = 10_000, seed: int = 11, rate_hz: float = 800
     from lexlcm.bus.node import CHANNEL_TYPES, Node
 
     report = Report("garbage", f"{n} random, truncated, oversize and wrong-type payloads "
-                               "spread over all 10 channels while the experiment runs")
+                               f"spread over all {len(CHANNEL_TYPES)} channels while the "
+                               "experiment runs")
     spec = make_run(workdir, "garbage", port=PORT_BASE + 6, experiment=GARBAGE_EXPERIMENT)
     # made after the flood: the accounting must not depend on a second run's load
     clean = CleanRun(workdir, port=PORT_BASE + 16, experiment=GARBAGE_EXPERIMENT, start=False)

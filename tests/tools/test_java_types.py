@@ -86,5 +86,5 @@ def test_real_lcm_spy_finds_our_types_under_xvfb(tmp_path, children):
             spy.wait(timeout=30)
         reader.join(timeout=30)
     out = "".join(lines)
-    assert "Found 10 LCM types" in out
+    assert "Found 12 LCM types" in out
     assert "HeadlessException" not in out
