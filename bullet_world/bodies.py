@@ -122,7 +122,7 @@ class ObjectBody:
         wheel_joints: the car's free-rolling wheel joints (empty otherwise).
 
     Bullet's rolling friction is left at 0 (it is anisotropic, see
-    :meth:`bullet_world.world.World._apply_rolling_resistance`); the spec's
+    :func:`bullet_world.world._resist`); the spec's
     ``rolling_friction`` is applied by the world as a rolling-resistance force.
     """
 

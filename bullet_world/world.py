@@ -547,12 +547,6 @@ class World:
                                        * self.config.gravity_m_s2, self.config.time_step_s)
         return self._resistance_values
 
-    def _apply_rolling_resistance(self) -> None:
-        """Rolling resistance on the object for the next physics step (:func:`_resist`)."""
-        resistance = self._resistance()
-        if resistance is not None:
-            _resist(resistance, self.client)
-
     # ------------------------------------------------------------------ state
 
     def _object_xy(self) -> np.ndarray:
