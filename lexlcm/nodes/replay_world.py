@@ -227,11 +227,10 @@ class RecordedRun:
 
 def read_recorded_run(log: str | Path, prefix: str = "") -> RecordedRun:
     """Trials, labels, queries and answers of a recorded run (see :class:`RecordedRun`)."""
+    from lexlcm.bus.conversions import query_to_msg
     from lexlcm.tools.logtools import iter_log
 
     trials = read_recorded_trials(log, prefix)
-    from lexlcm.bus.conversions import query_to_msg
-
     types = {TRIAL_EVENT: trial_event_t, LABEL: label_t, LABEL_QUERY: label_query_t,
              LABEL_ANSWER: label_answer_t, LABEL_BATCH_QUERY: label_batch_query_t,
              LABEL_BATCH_ANSWER: label_batch_answer_t, CAMERA: camera_frame_t}
