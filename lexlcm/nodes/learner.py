@@ -237,17 +237,22 @@ class LearnerNode:
             return None
         self.counters["queries"] += 1
         if rgb is None:
-            percept = self.percepts.get(digest)
-            if percept is None:
-                self.counters["unknown_images"] += 1
-                return conv.unknown_image_to_msg(query_id)
-            self.percepts.move_to_end(digest)
-        else:
-            percept = self.learner.perception.perceive(rgb)
-            if digest:
-                self.percepts[digest] = percept
-                while len(self.percepts) > PERCEPT_MEMORY:
-                    self.percepts.popitem(last=False)
+            return self._answer_by_digest(digest, query_id)
+        percept = self.learner.perception.perceive(rgb)
+        if digest:
+            self.percepts[digest] = percept
+            while len(self.percepts) > PERCEPT_MEMORY:
+                self.percepts.popitem(last=False)
+        return conv.answer_to_msg(self.learner.answer_percept(percept), query_id)
+
+    def _answer_by_digest(self, digest: str, query_id: int):
+        """The answer for an image sent before, from its kept percept (``image_unknown``
+        when it is not held)."""
+        percept = self.percepts.get(digest)
+        if percept is None:
+            self.counters["unknown_images"] += 1
+            return conv.unknown_image_to_msg(query_id)
+        self.percepts.move_to_end(digest)
         return conv.answer_to_msg(self.learner.answer_percept(percept), query_id)
 
     def _on_batch_query(self, msg: label_batch_query_t):
@@ -259,16 +264,8 @@ class LearnerNode:
             log.warning("%s", e)
             return None
         self.counters["queries"] += len(digests)
-        answers = []
-        for digest in digests:
-            percept = self.percepts.get(digest)
-            if percept is None:
-                self.counters["unknown_images"] += 1
-                answers.append(conv.unknown_image_to_msg(query_id))
-                continue
-            self.percepts.move_to_end(digest)
-            answers.append(conv.answer_to_msg(self.learner.answer_percept(percept), query_id))
-        return conv.batch_answer_to_msg(answers, query_id)
+        return conv.batch_answer_to_msg([self._answer_by_digest(d, query_id) for d in digests],
+                                        query_id)
 
     # ---------------------------------------------------------------- helpers
     def image(self, frame_seq: int):
