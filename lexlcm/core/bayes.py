@@ -36,6 +36,10 @@ __all__ = ["NEW", "BayesianModules", "PosteriorModule", "backed_off", "log_margi
 
 _TIE = 1e-12
 MAX_SWEEPS = 50  # re-assignment sweeps over the looks after a trial, at most
+#: The identification plan's decay after a move (a kick's is gamma): a move spends no
+#: kick, so the plan goes round to the pose where a kick tells the candidates apart;
+#: below 1 only so that of two ways round it takes the shorter.
+MOVE_DECAY = 0.9
 NEW = -1  # the option "a behaviour not learnt yet"
 
 
@@ -189,8 +193,9 @@ class PosteriorModule(LearningModule):
 class BayesianModules(BehaviorLearner):
     """Modules of section 2.3 identified by posterior-predictive evidence.
 
-    The keys are those of ``params``; ``n_states`` and ``n_actions`` are runtime
-    context, ``seed`` an int or a ``numpy.random.Generator`` (used as is).
+    The keys are those of ``params``; ``n_states``, ``n_actions`` and ``moves`` are
+    runtime context (:class:`~lexlcm.core.mmrl.BehaviorLearner`), ``seed`` an int or a
+    ``numpy.random.Generator`` (used as is).
     """
 
     plugin_name: ClassVar[str] = "bayesian_modules"
@@ -219,7 +224,8 @@ class BayesianModules(BehaviorLearner):
                  look_weight: float = 2.0, decision_log_odds: float = 3.0,
                  reward_bins: Sequence[float] = (0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2),
                  vi_tolerance: float = 1e-10, vi_max_iterations: int = 1000,
-                 n_states: int, n_actions: int, seed: int | np.random.Generator):
+                 n_states: int, n_actions: int, seed: int | np.random.Generator,
+                 moves: Sequence[int] = ()):
         self.gamma, self.concentration, self.alpha = gamma, concentration, alpha
         self.look_weight, self.decision_log_odds = look_weight, decision_log_odds
         self.reward_bins = [float(b) for b in reward_bins]
@@ -228,7 +234,7 @@ class BayesianModules(BehaviorLearner):
         if not self.reward_bins or any(b <= a for a, b in zip(self.reward_bins,
                                                                self.reward_bins[1:])):
             raise ValueError(f"reward_bins must be increasing and not empty, got {reward_bins!r}")
-        self._context(n_states, n_actions, seed)
+        self._context(n_states, n_actions, seed, moves)
         self.n_bins = len(self.reward_bins) + 1
         self.modules: list[PosteriorModule] = []
         self._trials: list[tuple[int, np.ndarray, ...]] = []  # (look, s, a, r, s' or -1)
@@ -539,11 +545,14 @@ class BayesianModules(BehaviorLearner):
                               ) -> np.ndarray:
         """``(S, A)`` values of the plan that tells ``candidates`` apart.
 
-        A pair's immediate value is the expected information gain about which candidate
+        A kick's immediate value is the expected information gain about which candidate
         (posterior ``weights``) the object is from its outcome (lost or not, and the
         reward's bin; each module's posterior predictive): the mixture's entropy less the
-        modules' mean entropy. Moves follow the mixture's eq. (2), losing the object ends
-        the plan, and ``Q_id = gain + gamma sum_s' P(s'|s, a) max_a' Q_id(s', a')``.
+        modules' mean entropy; a move's is 0. Moves follow the mixture's eq. (2), losing the object ends
+        the plan, and ``Q_id = gain + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, the
+        decay ``d`` gamma after a kick and :data:`MOVE_DECAY` after a move: information
+        is bounded (a few nats at best), so with gamma after every step a kick in a
+        pose that tells little now would beat one two moves away that tells much.
         """
         mods = [self.modules[m] for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
@@ -555,10 +564,13 @@ class BayesianModules(BehaviorLearner):
             return -(p * np.log(np.where(p > 0, p, 1.0))).sum(axis=(-2, -1))
 
         gain = np.maximum(entropy(mixture) - np.tensordot(w, entropy(joint), axes=1), 0.0)
+        gain[:, list(self.moves)] = 0.0  # a move shows how the view turns, not the object
         p_next = sum(wm * m.p_hat for wm, m in zip(w, mods))[:, :, :self.n_states]
+        decay = np.full(self.n_actions, self.gamma)
+        decay[list(self.moves)] = MOVE_DECAY
         values = gain
         for _ in range(self.vi_max_iterations):
-            new = gain + self.gamma * p_next @ values.max(axis=1)
+            new = gain + decay * (p_next @ values.max(axis=1))
             done = float(np.abs(new - values).max()) <= self.vi_tolerance
             values = new
             if done:

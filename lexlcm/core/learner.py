@@ -63,6 +63,7 @@ from lexlcm.errors import CheckpointError
 
 N_ACTIONS = 3  # kick forward, circle clockwise, circle anticlockwise (Fig. 10b)
 ACTION_NAMES = ("kick", "circle_cw", "circle_ccw")
+MOVES = (1, 2)  # the actions that take the robot round the object, spending no kick
 
 CHECKPOINT_FORMAT = 1
 #: The file names of the last checkpoint and of the one before it (see :func:`save_tree`).
@@ -126,7 +127,7 @@ class Learner:
                                         key_path="learner.perception", features=self.features)
         self.behavior = plugins.build("behavior", config["behavior"], key_path="learner.behavior",
                                       n_states=self.perception.n_states, n_actions=N_ACTIONS,
-                                      seed=np.random.default_rng(seeds[0]))
+                                      seed=np.random.default_rng(seeds[0]), moves=MOVES)
         dim = self.features.dim
         self.behavior_net = plugins.build("categorizer", config["behavior_categorizer"],
                                           key_path="learner.behavior_categorizer", dim=dim)

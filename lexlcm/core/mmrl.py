@@ -309,16 +309,24 @@ class BehaviorLearner(Plugin):
     the same object: they become ``look``. ``state_dict`` / ``load_state_dict`` may be
     called between trials or within a trial (between ``observe`` and the next
     ``select_action``).
+
+    Runtime context (not configuration): ``n_states``, ``n_actions``, ``seed``, and
+    ``moves``, the actions that only take the robot round the object (they turn the
+    view and spend no kick; the learner's circling actions).
     """
 
     plugin_kind: ClassVar[str] = "behavior"
     in_trial: bool = False
     modules: list[LearningModule]
 
-    def _context(self, n_states: int, n_actions: int, seed: Any) -> None:
+    def _context(self, n_states: int, n_actions: int, seed: Any,
+                 moves: Sequence[int] = ()) -> None:
         self.n_states = check_int("n_states", n_states, 1)
         self.n_actions = check_int("n_actions", n_actions, 1)
         self.rng = rng_of(seed)
+        self.moves = tuple(sorted({int(a) for a in moves}))
+        if any(not 0 <= a < self.n_actions for a in self.moves):
+            raise ValueError(f"moves must be actions 0..{self.n_actions - 1}, got {list(moves)}")
 
     def _require_trial(self, what: str) -> None:
         if not self.in_trial:
@@ -423,12 +431,12 @@ class MultiModuleRL(BehaviorLearner):
     def __init__(self, *, gamma: float = 0.3, dq_threshold: float = 1.0, epsilon: float = 0.2,
                  action_selection: str = "epsilon_greedy", vi_tolerance: float = 1e-10,
                  vi_max_iterations: int = 1000, n_states: int, n_actions: int,
-                 seed: int | np.random.Generator):
+                 seed: int | np.random.Generator, moves: Sequence[int] = ()):
         self.gamma, self.dq_threshold, self.epsilon = gamma, dq_threshold, epsilon
         self.action_selection = action_selection
         self.vi_tolerance, self.vi_max_iterations = vi_tolerance, vi_max_iterations
         self.check_params()  # direct construction gets the same checks as build()
-        self._context(n_states, n_actions, seed)
+        self._context(n_states, n_actions, seed, moves)
         self.modules: list[LearningModule] = []
         self.last_module: int | None = None
         self.in_trial = False

@@ -14,7 +14,14 @@ import numpy as np
 import pytest
 
 from lexlcm import plugins
-from lexlcm.core.bayes import NEW, BayesianModules, backed_off, log_marginal, soft_bins
+from lexlcm.core.bayes import (
+    MOVE_DECAY,
+    NEW,
+    BayesianModules,
+    backed_off,
+    log_marginal,
+    soft_bins,
+)
 
 KICK = 0
 SLIDE, ROLL = 0.1, 2.0
@@ -399,6 +406,43 @@ def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
     assert values[1, KICK] > values[1, 1] and values[0, 1] > values[0, KICK]
     assert learner.select_action(0) == 1
     assert learner.select_action(1) == KICK
+
+
+def test_the_identification_plan_circles_to_the_pose_that_tells_most():
+    """States 0 -> 1 -> 2 by circling (action 1, a move). Module A rolled the object
+    once in four kicks in state 0 and always in state 2; module B always slid it. A
+    kick in 0 tells them apart a little, one in 2 (two moves away) much. A move spends
+    no kick, so the plan decays it by MOVE_DECAY, not gamma, and circles from 0; with
+    gamma after the moves too (the circling not declared a move) it kicks in 0. A move's
+    own outcome is worth nothing to the plan: its value is MOVE_DECAY times where it
+    leads."""
+    circle = 1
+
+    def learner(moves):
+        lr = BayesianModules(n_states=3, n_actions=2, seed=0, reward_bins=[1.0], moves=moves)
+        for look, far in ((0, ROLL), (1, SLIDE)):
+            for t in range(4):
+                lr.begin_trial((), look)
+                if look == 0 and t == 0:
+                    lr.observe(0, KICK, ROLL, -1, True)
+                else:
+                    lr.observe(0, KICK, SLIDE, 0, False)
+                    lr.observe(0, circle, 0.0, 1, False)
+                    lr.observe(1, circle, 0.0, 2, False)
+                    lr.observe(2, KICK, far, -1 if far == ROLL else 2, far == ROLL)
+                lr.end_trial(look)
+        lr.begin_trial((), 5)
+        assert lr._candidates == [0, 1] and not lr._decided
+        return lr
+
+    moving, all_decayed = learner((circle,)), learner(())
+    values = moving.identification_values(moving._candidates, moving._weights)
+    p_next = sum(w * moving.modules[m].p_hat for w, m in zip(moving._weights, [0, 1]))[:, :, :3]
+    np.testing.assert_allclose(values[:, circle],
+                               MOVE_DECAY * p_next[:, circle] @ values.max(axis=1), rtol=1e-8)
+    assert values[2, KICK] > values[0, KICK]
+    assert moving.select_action(0) == circle and moving.select_action(2) == KICK
+    assert all_decayed.select_action(0) == KICK
 
 
 # ------------------------------------------------------------------ plumbing

@@ -143,7 +143,7 @@ def photometric_outputs(history: list[int], n_modules: int) -> np.ndarray:
 def build_learner(behavior: str, seed: int, **params) -> BehaviorLearner:
     """The ``behavior`` plugin for this world, built as the learner builds it."""
     return plugins.build("behavior", {"type": behavior, **params}, key_path="learner.behavior",
-                         n_states=N_STATES, n_actions=N_ACTIONS, seed=seed)
+                         n_states=N_STATES, n_actions=N_ACTIONS, seed=seed, moves=(1, 2))
 
 
 def run_trial(learner: BehaviorLearner, world: SyntheticObjectWorld, history: list[int]
