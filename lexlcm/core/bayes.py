@@ -548,11 +548,12 @@ class BayesianModules(BehaviorLearner):
         A kick's immediate value is the expected information gain about which candidate
         (posterior ``weights``) the object is from its outcome (lost or not, and the
         reward's bin; each module's posterior predictive): the mixture's entropy less the
-        modules' mean entropy; a move's is 0. Moves follow the mixture's eq. (2), losing the object ends
-        the plan, and ``Q_id = gain + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, the
-        decay ``d`` gamma after a kick and :data:`MOVE_DECAY` after a move: information
-        is bounded (a few nats at best), so with gamma after every step a kick in a
-        pose that tells little now would beat one two moves away that tells much.
+        modules' mean entropy; a move's is 0. Moves follow the mixture's eq. (2), losing
+        the object ends the plan, and ``Q_id = gain + d[a] sum_s' P(s'|s, a) max_a'
+        Q_id(s', a')``, the decay ``d`` gamma after a kick and :data:`MOVE_DECAY` after a
+        move (``moves``): a gain is bounded (by the log of the number of outcomes), so
+        with gamma after every step a kick in a pose that tells little now would beat one
+        two moves away that tells much.
         """
         mods = [self.modules[m] for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
