@@ -445,6 +445,11 @@ def test_the_identification_plan_circles_to_the_pose_that_tells_most():
     assert all_decayed.select_action(0) == KICK
 
 
+def test_moves_outside_the_actions_are_refused():
+    with pytest.raises(ValueError, match=r"moves must be actions 0\.\.1, got \[2\]"):
+        BayesianModules(n_states=2, n_actions=2, seed=0, moves=(2,))
+
+
 # ------------------------------------------------------------------ plumbing
 
 def test_built_by_type_with_documented_defaults_and_bad_params_name_the_key():
