@@ -303,10 +303,13 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         caregiver = children[-1]
         while True:
             monitor.poll(0.05)
-            if caregiver.proc.poll() == 0:
+            # One poll per child per pass: a caregiver that ends between two polls of its
+            # own must read as finished, not as a child that died with status 0.
+            codes = {child.name: child.proc.poll() for child in children}
+            if codes[caregiver.name] == 0:
                 break
             for child in children:
-                code = child.proc.poll()
+                code = codes[child.name]
                 if code is None:
                     continue
                 if restart_dead and child.restarts < max_restarts:
