@@ -5,16 +5,16 @@ of Dirichlet counts with back-off, and a planner, eqs. (4)-(5). A look's pooled 
 go to the module whose counts predict what their kicks did best, under a Chinese
 restaurant process prior times the behaviour categoriser's response; a look waits
 until its odds reach ``decision_log_odds``, every look is re-assigned after every trial
-(revisions, merges), and an undecided look acts by the plan of largest expected
-information gain. ``docs/behavior_learning.md`` has the rule and a worked example.
+(revisions, merges), and a look whose odds are below that acts by the plan of largest
+expected information gain. ``docs/behavior_learning.md`` has the rule and a worked example.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -96,10 +96,7 @@ def log_marginal(prior: np.ndarray, data: np.ndarray, kappa: float,
     t = np.minimum(seen, 1.0).sum(axis=1)  # (pairs, K): row a of _base(seen, kappa, top)
     base = (t + kappa * (1.0 / k if top is None else top[a])) / (
         t.sum(axis=1, keepdims=True) + kappa)
-    total = 0.0
-    for v in _log_dm(prior[s, a] + kappa * base, data[s, a]).tolist():
-        total += v
-    return total
+    return sum(_log_dm(prior[s, a] + kappa * base, data[s, a]).tolist())  # in pair order
 
 
 def soft_bins(edges: Sequence[float], rewards: np.ndarray
@@ -119,21 +116,14 @@ def soft_bins(edges: Sequence[float], rewards: np.ndarray
     return low, np.minimum(low + 1, len(e)), at - low
 
 
-@dataclass
-class _Counts:
+class _Counts(NamedTuple):
     """Counts of some trials: next state ``(S, A, S+1)``, reward bin ``(S, A, B)``,
-    reward sums ``(S, A)`` and first states ``(S,)``."""
+    reward sums ``(S, A)`` and first states ``(S,)``; ``+`` and ``-`` element-wise."""
 
     next: np.ndarray
     bins: np.ndarray
     rewards: np.ndarray
     starts: np.ndarray
-
-    @classmethod
-    def zeros(cls, n_states: int, n_actions: int, n_bins: int) -> _Counts:
-        return cls(np.zeros((n_states, n_actions, n_states + 1)),
-                   np.zeros((n_states, n_actions, n_bins)), np.zeros((n_states, n_actions)),
-                   np.zeros(n_states))
 
     @classmethod
     def of(cls, module: PosteriorModule) -> _Counts:
@@ -145,14 +135,11 @@ class _Counts:
         """``(S, A, 2)``: kicks that kept the object in view and that lost it."""
         return np.stack([self.next[:, :, :-1].sum(axis=2), self.next[:, :, -1]], axis=2)
 
-    def _arrays(self) -> tuple[np.ndarray, ...]:
-        return self.next, self.bins, self.rewards, self.starts
-
-    def __add__(self, other: _Counts) -> _Counts:
-        return _Counts(*(a + b for a, b in zip(self._arrays(), other._arrays())))
+    def __add__(self, other: _Counts) -> _Counts:  # type: ignore[override]
+        return _Counts(*(a + b for a, b in zip(self, other)))
 
     def __sub__(self, other: _Counts) -> _Counts:
-        return _Counts(*(a - b for a, b in zip(self._arrays(), other._arrays())))
+        return _Counts(*(a - b for a, b in zip(self, other)))
 
 
 class PosteriorModule(LearningModule):
@@ -172,11 +159,6 @@ class PosteriorModule(LearningModule):
         return backed_off(self.transition_counts, self.concentration)
 
     @property
-    def bin_hat(self) -> np.ndarray:
-        """The posterior mean of the reward's bin, ``(S, A, B)``."""
-        return backed_off(self.bin_counts, self.concentration)
-
-    @property
     def r_hat(self) -> np.ndarray:
         """Eq. (3): the pair's mean reward backed off to the action's, backed off to 0."""
         kappa, n = self.concentration, self.visits
@@ -186,7 +168,7 @@ class PosteriorModule(LearningModule):
     def set_counts(self, counts: _Counts) -> None:
         """Take ``counts`` and re-plan (eq. 4)."""
         self.transition_counts, self.bin_counts, self.reward_sums, self.start_counts = (
-            a.copy() for a in counts._arrays())
+            a.copy() for a in counts)
         self.plan()
 
 
@@ -213,7 +195,8 @@ class BayesianModules(BehaviorLearner):
                              "x r / (1 + |r|)), r the behaviour categoriser's output for "
                              "the look", low=0.0),
         "decision_log_odds": Param(float, 3.0, "log posterior odds over the runner-up that "
-                                   "assign a look to a module, or move it", low=0.0),
+                                   "assign a look to a module, or move it, and under which "
+                                   "the look acts to tell its options apart", low=0.0),
         "reward_bins": Param(list, [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2],
                              "edges of the reward bins of the likelihood (a reward is "
                              "shared between its two nearest bins)", item=float),
@@ -236,6 +219,7 @@ class BayesianModules(BehaviorLearner):
             raise ValueError(f"reward_bins must be increasing and not empty, got {reward_bins!r}")
         self._context(n_states, n_actions, seed, moves)
         self.n_bins = len(self.reward_bins) + 1
+        self._kicks = np.asarray([a for a in range(self.n_actions) if a not in self.moves], np.intp)
         self.modules: list[PosteriorModule] = []
         self._trials: list[tuple[int, np.ndarray, ...]] = []  # (look, s, a, r, s' or -1)
         self._trial_counts: list[_Counts] = []
@@ -250,27 +234,24 @@ class BayesianModules(BehaviorLearner):
         """The module of every stored trial now (-1: its look is undecided)."""
         return [self._module_of.get(t[0], -1) for t in self._trials]
 
-    def posterior(self, look: int, extra: _Counts | None = None
+    def posterior(self, look: int, extra: _Counts | None = None,
+                  label: dict[int, int] | None = None, totals: dict[int, _Counts] | None = None
                   ) -> tuple[list[int], np.ndarray]:
         """``(options, unnormalised log posterior)`` of a look given the other looks.
 
         The options are the modules of other looks, then "a behaviour not learnt
         yet": the look's own module if it is alone in it, else :data:`NEW`. ``extra``
-        adds the counts of the running trial.
+        adds the counts of the running trial; ``label`` and ``totals`` (the looks'
+        modules and the modules' counts) are the learner's unless given.
         """
-        totals = {k: _Counts.of(m) for k, m in enumerate(self.modules)}
-        return self._options(look, extra, self._module_of, totals)
-
-    def _options(self, look: int, extra: _Counts | None, label: dict[int, int],
-                 totals: dict[int, _Counts]) -> tuple[list[int], np.ndarray]:
+        label = self._module_of if label is None else label
+        if totals is None:
+            totals = {k: _Counts.of(m) for k, m in enumerate(self.modules)}
         counts = self._look_total(look)
         own = label.get(look)
         data = counts if extra is None else counts + extra
         prior = self._look_prior.get(look, self._prior_now)
-        looks_in: dict[int, int] = {}  # module -> its other looks (the CRP's customers)
-        for g, k in label.items():
-            if g != look:
-                looks_in[k] = looks_in.get(k, 0) + 1
+        looks_in = Counter(k for g, k in label.items() if g != look)  # the CRP's customers
         modules = {k: totals[k] - counts if own == k else totals[k] for k in sorted(looks_in)}
         tops = [self._top([m.lost for m in modules.values()]),
                 self._top([m.bins for m in modules.values()])]
@@ -295,16 +276,18 @@ class BayesianModules(BehaviorLearner):
         self._regate()
 
     def select_action(self, state: int) -> int:
-        """Once the look is decided, the greedy action of its module (eq. 5); while it is
-        undecided, the identification plan's; random while no known module is likely."""
+        """While the look's best option leads the next by ``decision_log_odds``, its greedy
+        action (eq. 5; random for a behaviour not learnt yet); else the identification
+        plan's (:meth:`identification_values`)."""
         self._require_trial("select_action")
         check_state(state, self.n_states)
-        if self._decided or len(self._candidates) < 2:
+        if self._settled or len(self._candidates) < 2:
             if self._acting is None:
                 return int(self.rng.integers(self.n_actions))
             row = self.modules[self._acting].q[state]
         else:
-            row = self.identification_values(self._candidates, self._weights)[state]
+            row = self.identification_values(self._candidates, self._weights,
+                                             self._new)[state]
             if row.max() <= _TIE and self._acting is not None:
                 row = self.modules[self._acting].q[state]  # nothing left to tell apart
         best = np.flatnonzero(row >= row.max() - _TIE)
@@ -385,8 +368,9 @@ class BayesianModules(BehaviorLearner):
         self._look = -1
         self._prior_now = np.zeros(self.n_modules)
         self._acting: int | None = None
-        self._decided = False
+        self._settled = False
         self._candidates: list[int] = []
+        self._new = self._zeros()
         self._weights = np.zeros(0)
         self._probabilities = np.zeros(0)
 
@@ -408,7 +392,9 @@ class BayesianModules(BehaviorLearner):
         return c
 
     def _zeros(self) -> _Counts:
-        return _Counts.zeros(self.n_states, self.n_actions, self.n_bins)
+        n, a = self.n_states, self.n_actions
+        return _Counts(np.zeros((n, a, n + 1)), np.zeros((n, a, self.n_bins)), np.zeros((n, a)),
+                       np.zeros(n))
 
     def _look_total(self, look: int) -> _Counts:
         """The counts of a look's stored trials (cached)."""
@@ -440,29 +426,33 @@ class BayesianModules(BehaviorLearner):
         the shape of one object, and two cylinders of other lengths differ in it."""
         module, kappa = (self._zeros() if module is None else module), self.concentration
         axis_round = [np.array([c[:-1].sum(), c[-1]]) for c in (module.starts, data.starts)]
-        return (log_marginal(module.lost, data.lost, kappa, tops[0])
-                + log_marginal(module.bins, data.bins, kappa, tops[1])
+        kicks = self._kicks  # a move shows how the view turns, not how the object rolls
+        return (sum(log_marginal(m[:, kicks], d[:, kicks], kappa, None if t is None else t[kicks])
+                    for m, d, t in ((module.lost, data.lost, tops[0]),
+                                    (module.bins, data.bins, tops[1])))
                 + float(_log_dm(axis_round[0] + kappa / 2, axis_round[1])))
 
     def _regate(self) -> None:
-        """From the running trial's posterior: the module to act with, whether the look
-        is decided, and the known modules' weights for the identification plan."""
+        """From the running trial's posterior: whether the look's best option leads the
+        next by ``decision_log_odds`` (then the look acts with it), the module to act with
+        otherwise, and the options' weights for the identification plan (a behaviour not
+        learnt yet among them, predicting from the look's own trials)."""
         extra = self._counts_of(*self._running()) if self._states else None
         options, scores = self.posterior(self._look, extra)
-        choice = self._decide(options, scores, self._module_of.get(self._look))
-        self._decided = choice is not None
-        known = np.asarray([i for i, m in enumerate(options) if m != NEW], dtype=np.intp)
-        self._candidates = [options[i] for i in known]
-        weights = np.exp(scores[known] - scores[known].max()) if len(known) else np.zeros(0)
-        self._weights = weights / weights.sum() if len(known) else weights
+        self._candidates, self._new = options, self._look_total(self._look) + (
+            extra or self._zeros())
+        weights = np.exp(scores - scores.max())
+        self._weights = weights / weights.sum()
         self._probabilities = self._spread(options, scores)
-        best = options[int(np.argmax(scores))] if choice is None else choice
-        if best != NEW:
-            self._acting = best
-        elif self._decided or not len(known):
-            self._acting = None  # a behaviour not learnt yet: explore at random
-        else:
-            self._acting = options[int(known[np.argmax(scores[known])])]
+        order = np.argsort(-scores, kind="stable")
+        best = options[int(order[0])]
+        self._settled = len(scores) == 1 or (
+            scores[order[0]] - scores[order[1]] >= self.decision_log_odds)
+        if self._settled:
+            self._acting = None if best == NEW else best  # NEW: explore at random
+        else:  # its module, or while it has none the likeliest known one
+            ranked = [options[i] for i in order if options[i] != NEW]
+            self._acting = self._module_of.get(self._look, ranked[0] if ranked else None)
 
     def _decide(self, options: list[int], scores: np.ndarray, current: int | None
                 ) -> int | None:
@@ -497,7 +487,7 @@ class BayesianModules(BehaviorLearner):
         for _ in range(MAX_SWEEPS):
             moved = False
             for look in self._looks:
-                options, scores = self._options(look, None, label, totals)
+                options, scores = self.posterior(look, None, label, totals)
                 current = label.get(look)
                 decision = self._decide(options, scores, current)
                 target = fresh if decision == NEW else decision
@@ -541,39 +531,46 @@ class BayesianModules(BehaviorLearner):
         for k, module in zip(used, self.modules):
             module.set_counts(totals[k])
 
-    def identification_values(self, candidates: Sequence[int], weights: np.ndarray
-                              ) -> np.ndarray:
-        """``(S, A)`` values of the plan that tells ``candidates`` apart.
+    def identification_values(self, candidates: Sequence[int], weights: np.ndarray,
+                              new: _Counts | None = None) -> np.ndarray:
+        """``(S, A)`` values of the plan that tells ``candidates`` apart: modules, or
+        :data:`NEW` (a behaviour not learnt yet, predicting from the counts ``new``).
 
-        A kick's immediate value is the expected information gain about which candidate
-        (posterior ``weights``) the object is from its outcome (lost or not, and the
-        reward's bin; each module's posterior predictive): the mixture's entropy less the
-        modules' mean entropy; a move's is 0. Moves follow the mixture's eq. (2), losing
-        the object ends the plan, and ``Q_id = gain + d[a] sum_s' P(s'|s, a) max_a'
-        Q_id(s', a')``, the decay ``d`` gamma after a kick and :data:`MOVE_DECAY` after a
-        move (``moves``): a gain is bounded (by the log of the number of outcomes), so
-        with gamma after every step a kick in a pose that tells little now would beat one
-        two moves away that tells much.
-        """
-        mods = [self.modules[m] for m in candidates]
+        A kick's immediate value is the expected information gain about the candidate
+        (posterior ``weights``) from its outcome (lost or not, the reward's bin): the
+        mixture's entropy less the candidates' mean entropy; a move's is 0. ``Q_id = gain
+        + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, P the mixture's eq. (2) after a
+        kick and what the moves of every stored trial did after a move (a move turns the
+        view, whatever the object), the terminal worth 0; ``d`` is gamma after a kick and
+        :data:`MOVE_DECAY` after a move: a gain is bounded, so with gamma after every
+        step a kick in a pose that tells little would beat one two moves away that tells
+        much."""
+        counts = [(self._zeros() if new is None else new) if m == NEW
+                  else _Counts.of(self.modules[m]) for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
-        joint = np.stack([backed_off(_Counts.of(m).lost, self.concentration)
-                          [:, :, :, None] * m.bin_hat[:, :, None, :] for m in mods])
+        joint = np.stack([backed_off(c.lost, self.concentration)[:, :, :, None]
+                          * backed_off(c.bins, self.concentration)[:, :, None, :]
+                          for c in counts])
         mixture = np.tensordot(w, joint, axes=1)
 
         def entropy(p: np.ndarray) -> np.ndarray:
             return -(p * np.log(np.where(p > 0, p, 1.0))).sum(axis=(-2, -1))
 
+        moves = list(self.moves)
         gain = np.maximum(entropy(mixture) - np.tensordot(w, entropy(joint), axes=1), 0.0)
-        gain[:, list(self.moves)] = 0.0  # a move shows how the view turns, not the object
-        p_next = sum(wm * m.p_hat for wm, m in zip(w, mods))[:, :, :self.n_states]
+        gain[:, moves] = 0.0  # a move shows how the view turns, not the object
+        p_next = sum(wm * backed_off(c.next, self.concentration)
+                     for wm, c in zip(w, counts))[:, :, :self.n_states]
+        running = self._counts_of(*self._running()).next if self._states else 0.0
+        seen = sum((c.next for c in self._trial_counts), running + self._zeros().next)
+        p_next[:, moves] = backed_off(seen, self.concentration)[:, moves, :self.n_states]
         decay = np.full(self.n_actions, self.gamma)
-        decay[list(self.moves)] = MOVE_DECAY
+        decay[moves] = MOVE_DECAY
         values = gain
         for _ in range(self.vi_max_iterations):
-            new = gain + decay * (p_next @ values.max(axis=1))
-            done = float(np.abs(new - values).max()) <= self.vi_tolerance
-            values = new
+            new_values = gain + decay * (p_next @ values.max(axis=1))
+            done = float(np.abs(new_values - values).max()) <= self.vi_tolerance
+            values = new_values
             if done:
                 break
         return values

@@ -28,15 +28,10 @@ _TIE = 1e-12
 
 @dataclass(frozen=True)
 class StepInfo:
-    """What the gate made of one transition (returned by ``observe``).
-
-    Attributes:
-        action_value_error: ``(M,)`` each module's trial error so far (eq. 7, see
-            :func:`trial_action_value_errors`); ``nan`` without evidence.
-        reliability: ``(M,)`` eq. (6) over the trial so far (the posterior
-            probability of each module with ``bayesian_modules``).
-        module: the module acted with from now on (``None`` while there is none).
-    """
+    """What the gate made of one transition (returned by ``observe``): ``(M,)`` each
+    module's trial error so far (eq. 7, :func:`trial_action_value_errors`; nan without
+    evidence) and eq. (6) over the trial so far (the posterior probability of each module
+    with ``bayesian_modules``); the module acted with from now on (None while none)."""
 
     action_value_error: np.ndarray
     reliability: np.ndarray
@@ -47,21 +42,14 @@ class StepInfo:
 class TrialResult:
     """The outcome of one trial (returned by ``end_trial``; the numbers of Fig. 11).
 
-    Attributes:
-        module: the module the trial was assigned to; -1 when no module learnt it.
-        created: the module was made for this trial.
-        reliability: ``(M,)`` per-module reliability of the trial, eq. (6) (the
-            posterior probability with ``bayesian_modules``); M counts a new module.
-        action_value_error: ``(M,)`` per-module trial action value error, measured
-            with each module's Q *before* the trial was learnt; for a newly made
-            module, its error on the trial after it has learnt the trial and planned.
-            ``nan`` where a module had no evidence.
-        n_transitions: transitions in the trial.
-        decided: the module is decided (False: a tentative guess that teaches nothing).
-        revised: earlier trials changed module (the caller re-teaches what depends on
-            the assignment, see :meth:`BehaviorLearner.trial_modules`).
-        renumber: when modules were removed or renumbered, the new index of each old
-            module (-1: removed, its trials went to others); else None.
+    ``module``: the trial's (-1: none learnt it), ``created`` for it. ``reliability``
+    ``(M,)``: eq. (6) of each module over the trial (the posterior probability with
+    ``bayesian_modules``), M counting a new module. ``action_value_error`` ``(M,)``: eq.
+    (7) with each module's Q before the trial was learnt, a new module's after it learnt
+    it (nan: no evidence). ``decided`` False: a tentative guess that teaches nothing.
+    ``revised``: earlier trials changed module (the caller re-teaches what depends on the
+    assignment, :meth:`BehaviorLearner.trial_modules`). ``renumber``: when modules were
+    removed or renumbered, each old module's new index (-1: removed), else None.
     """
 
     module: int
@@ -101,10 +89,8 @@ def transition_arrays(n_states: int, n_actions: int, states, actions, rewards, n
 
     ``next_states`` is not checked (and may be -1) where ``terminals`` is true.
     """
-    s = np.asarray(states, dtype=np.int64).reshape(-1)
-    a = np.asarray(actions, dtype=np.int64).reshape(-1)
+    s, a, s2 = (np.asarray(v, dtype=np.int64).reshape(-1) for v in (states, actions, next_states))
     r = np.asarray(rewards, dtype=np.float64).reshape(-1)
-    s2 = np.asarray(next_states, dtype=np.int64).reshape(-1)
     term = np.asarray(terminals, dtype=bool).reshape(-1)
     if not (len(s) == len(a) == len(r) == len(s2) == len(term)):
         raise ValueError("transition arrays must have equal lengths")
@@ -122,16 +108,11 @@ def transition_arrays(n_states: int, n_actions: int, states, actions, rewards, n
 class LearningModule:
     """One behaviour: a predictor (eqs. 2-3) and a planner (eqs. 4-5).
 
-    The predictor keeps the counts ``N[s, a, s']`` of the transitions it has learnt
-    and their reward sums. Index ``n_states`` of the last axis is the absorbing
-    terminal (the object was lost), whose value is 0. The planner runs value
-    iteration of eq. (4) to convergence when :meth:`plan` is called.
-
-    A pair (s, a) that was never tried has an all-zero model row, so eq. (4) gives
-    ``Q[s, a] = 0`` and a state never visited has value 0. Value iteration stops when
-    no Q changes by more than ``tolerance``, or after ``max_iterations`` sweeps
-    (``planning_converged`` then says False).
-    """
+    The predictor keeps the counts ``N[s, a, s']`` of the transitions it has learnt and
+    their reward sums; index ``n_states`` of the last axis is the absorbing terminal (the
+    object was lost, value 0). :meth:`plan` runs value iteration of eq. (4) until no Q
+    changes by more than ``tolerance`` or for ``max_iterations`` sweeps (then
+    ``planning_converged`` is False). A pair never tried has ``Q[s, a] = 0``."""
 
     def __init__(self, n_states: int, n_actions: int, *, gamma: float,
                  tolerance: float = 1e-10, max_iterations: int = 1000):
@@ -164,11 +145,8 @@ class LearningModule:
 
     @property
     def p_hat(self) -> np.ndarray:
-        """State transition model, eq. (2): ``N[s, a, s'] / n[s, a]``, ``(S, A, S + 1)``.
-
-        The last column is the probability of losing the object (the terminal).
-        Rows of pairs never tried are all zero.
-        """
+        """State transition model, eq. (2): ``N[s, a, s'] / n[s, a]``, ``(S, A, S + 1)``,
+        the last column losing the object (the terminal); a pair never tried all zero."""
         n = self.visits[:, :, None]
         return np.divide(self.transition_counts, n,
                          out=np.zeros_like(self.transition_counts), where=n > 0)
@@ -180,14 +158,8 @@ class LearningModule:
         return np.divide(self.reward_sums, n, out=np.zeros_like(self.reward_sums), where=n > 0)
 
     def add_transitions(self, states, actions, rewards, next_states, terminals) -> None:
-        """Count transitions into the models (then call :meth:`plan`).
-
-        Args:
-            states, actions: ``(T,)`` ints.
-            rewards: ``(T,)`` floats.
-            next_states: ``(T,)`` ints; ignored (may be -1) where ``terminals`` is true.
-            terminals: ``(T,)`` bools: the object was lost.
-        """
+        """Count transitions ``(T,)`` into the models (then call :meth:`plan`);
+        ``next_states`` is ignored (may be -1) where ``terminals`` (the object was lost)."""
         s, a, r, s2, term = transition_arrays(self.n_states, self.n_actions, states, actions,
                                                rewards, next_states, terminals)
         np.add.at(self.transition_counts, (s, a, np.where(term, self.terminal, s2)), 1.0)
@@ -265,17 +237,13 @@ def trial_action_value_errors(modules: Sequence[LearningModule], gamma: float, s
                               rewards, next_states, terminals) -> np.ndarray:
     """``(M,)`` each module's action value error over a trial (nan: no evidence).
 
-    Eq. (7) per transition with the module's planner's values (eq. 4: Q = 0 for a
-    pair it never tried, V = 0 for a state it never visited); a module that has
-    never been in a transition's state predicts nothing there (no evidence). The
-    trial's error is the largest, over its state-action pairs, of the mean error on
-    the pair: a module explains a trial only if it predicts every pair of it (the
-    paper writes ``DQ_threshold(s, a)``), and repeated kicks in one pose are averaged.
-    """
+    Eq. (7) per transition with the module's planner's values; a module never in a
+    transition's state predicts nothing there. The trial's error is the largest, over its
+    state-action pairs, of the mean error on the pair: a module explains a trial only if
+    it predicts every pair of it (the paper writes ``DQ_threshold(s, a)``), and repeated
+    kicks in one pose are averaged."""
     s = np.asarray(states, dtype=np.int64).reshape(-1)
     out = np.full(len(modules), np.nan)
-    if len(s) == 0:
-        return out
     for m, module in enumerate(modules):
         pairs = s * module.n_actions + np.asarray(actions, dtype=np.int64).reshape(-1)
         errors = module.action_value_errors(states, actions, rewards, next_states, terminals)
@@ -517,9 +485,7 @@ class MultiModuleRL(BehaviorLearner):
         best = self._gate(reliability, self._current)
         created = bool(best is None or np.isnan(reliability[best]) or reliability[best] < 0.0)
         if created:
-            self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
-                                               tolerance=self.vi_tolerance,
-                                               max_iterations=self.vi_max_iterations))
+            self.modules.append(self._new_module())
             best = self.n_modules - 1
         module = self.modules[best]
         trial = self._trial()
@@ -549,6 +515,10 @@ class MultiModuleRL(BehaviorLearner):
 
     def _trial_errors(self) -> np.ndarray:
         return trial_action_value_errors(self.modules, self.gamma, *self._trial())
+
+    def _new_module(self) -> LearningModule:
+        return LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
+                              tolerance=self.vi_tolerance, max_iterations=self.vi_max_iterations)
 
     def _pick(self, candidates: np.ndarray) -> int:
         return int(candidates[0] if len(candidates) == 1 else self.rng.choice(candidates))
@@ -599,12 +569,9 @@ class MultiModuleRL(BehaviorLearner):
     def load_state_dict(self, d: dict[str, Any]) -> None:
         """Restore a :meth:`state_dict`; the learner then continues identically."""
         self._check_sizes(d)
-        self.modules = []
-        for saved in d["modules"]:
-            self.modules.append(LearningModule(self.n_states, self.n_actions, gamma=self.gamma,
-                                               tolerance=self.vi_tolerance,
-                                               max_iterations=self.vi_max_iterations))
-            self.modules[-1].load_state_dict(saved)
+        self.modules = [self._new_module() for _ in d["modules"]]
+        for module, saved in zip(self.modules, d["modules"]):
+            module.load_state_dict(saved)
         self._load_running(d["trial"])
         self.last_module, self._suggested, self._current = (
             None if v is None else int(v)

@@ -401,8 +401,8 @@ def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
         learner.end_trial(1)
     assert learner.n_modules == 2
     learner.begin_trial((), 5)
-    assert len(learner._candidates) == 2 and not learner._decided
-    values = learner.identification_values(learner._candidates, learner._weights)
+    assert learner._candidates == [0, 1, NEW] and not learner._settled
+    values = learner.identification_values(learner._candidates, learner._weights, learner._new)
     assert values[1, KICK] > values[1, 1] and values[0, 1] > values[0, KICK]
     assert learner.select_action(0) == 1
     assert learner.select_action(1) == KICK
@@ -415,7 +415,10 @@ def test_the_identification_plan_circles_to_the_pose_that_tells_most():
     no kick, so the plan decays it by MOVE_DECAY, not gamma, and circles from 0; with
     gamma after the moves too (the circling not declared a move) it kicks in 0. A move's
     own outcome is worth nothing to the plan: its value is MOVE_DECAY times where it
-    leads."""
+    leads, and where it leads is what the moves of all seven circling trials did:
+    0 -> 1 seven times, 1 -> 2 seven times. By hand, the back-off of circling: outcome
+    1 seen in one state, 2 in one, so base = ((0, 1, 1, 0) + 1/4) / (2 + 1) and
+    P(1 | 0, circle) = (7 + 5/12) / 8."""
     circle = 1
 
     def learner(moves):
@@ -431,18 +434,47 @@ def test_the_identification_plan_circles_to_the_pose_that_tells_most():
                     lr.observe(1, circle, 0.0, 2, False)
                     lr.observe(2, KICK, far, -1 if far == ROLL else 2, far == ROLL)
                 lr.end_trial(look)
+        lr.alpha = 1e-9  # a behaviour not learnt yet as good as ruled out: A against B
         lr.begin_trial((), 5)
-        assert lr._candidates == [0, 1] and not lr._decided
+        assert lr._candidates == [0, 1, NEW] and not lr._settled and lr._weights[2] < 1e-8
         return lr
 
     moving, all_decayed = learner((circle,)), learner(())
-    values = moving.identification_values(moving._candidates, moving._weights)
-    p_next = sum(w * moving.modules[m].p_hat for w, m in zip(moving._weights, [0, 1]))[:, :, :3]
+    values = moving.identification_values(moving._candidates, moving._weights, moving._new)
+    base = (np.array([0.0, 1.0, 1.0, 0.0]) + 0.25) / 3.0
+    p_circle = (np.array([[0.0, 7, 0, 0], [0, 0, 7, 0], [0, 0, 0, 0]]) + base) / [[8], [8], [1]]
+    assert p_circle[0, 1] == pytest.approx((7 + 5 / 12) / 8)
     np.testing.assert_allclose(values[:, circle],
-                               MOVE_DECAY * p_next[:, circle] @ values.max(axis=1), rtol=1e-8)
+                               MOVE_DECAY * p_circle[:, :3] @ values.max(axis=1), rtol=1e-8)
     assert values[2, KICK] > values[0, KICK]
     assert moving.select_action(0) == circle and moving.select_action(2) == KICK
     assert all_decayed.select_action(0) == KICK
+
+
+def test_a_move_is_no_evidence_of_the_behaviour():
+    """A module that kicked and circled in state 0, and a look that only circles there:
+    ten circles leave its posterior where one left it (the trial's start is evidence,
+    its moves are not); declared as a kick, the same circling favours the module."""
+    circle = 1
+
+    def posterior_after_circling(moves):
+        lr = BayesianModules(n_states=2, n_actions=2, seed=0, reward_bins=[1.0], moves=moves)
+        for _ in range(3):
+            lr.begin_trial((), 0)
+            lr.observe(0, circle, 0.0, 0, False)
+            lr.observe(0, KICK, ROLL, -1, True)
+            lr.end_trial(0)
+        lr.begin_trial((), 1)
+        scores = []
+        for _ in range(10):
+            lr.observe(0, circle, 0.0, 0, False)
+            scores.append(lr.posterior(1, lr._counts_of(*lr._running()))[1])
+        return scores[0], scores[-1]
+
+    before, after = posterior_after_circling((circle,))
+    np.testing.assert_allclose(after, before, rtol=1e-12)
+    before, after = posterior_after_circling(())
+    assert after[0] - after[1] > before[0] - before[1] + 0.5  # by 0.72 nats
 
 
 def test_moves_outside_the_actions_are_refused():
