@@ -281,7 +281,7 @@ class BayesianModules(BehaviorLearner):
         plan's (:meth:`identification_values`)."""
         self._require_trial("select_action")
         check_state(state, self.n_states)
-        if self._settled or len(self._candidates) < 2:
+        if self._settled:
             if self._acting is None:
                 return int(self.rng.integers(self.n_actions))
             row = self.modules[self._acting].q[state]
