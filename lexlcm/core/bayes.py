@@ -230,9 +230,15 @@ class BayesianModules(BehaviorLearner):
         self.in_trial = False
         self._clear_trial()
 
-    def trial_modules(self) -> list[int]:
-        """The module of every stored trial now (-1: its look is undecided)."""
-        return [self._module_of.get(t[0], -1) for t in self._trials]
+    def trial_modules(self, likeliest: bool = False) -> list[int]:
+        """The module of every stored trial now (-1: its look is undecided); with
+        ``likeliest`` an undecided look's likeliest option if it is a known module (what
+        the behaviour categoriser is taught; -1: a behaviour not learnt yet is likelier)."""
+        best = {g: self._module_of.get(g, NEW) for g in self._looks}
+        for g in (g for g in self._looks if likeliest and g not in self._module_of):
+            options, scores = self.posterior(g)
+            best[g] = options[int(np.argmax(scores))]
+        return [best[t[0]] for t in self._trials]
 
     def posterior(self, look: int, extra: _Counts | None = None,
                   label: dict[int, int] | None = None, totals: dict[int, _Counts] | None = None
@@ -318,7 +324,7 @@ class BayesianModules(BehaviorLearner):
         look = self._look if look is None else int(look)
         self._look_prior.setdefault(look, self._prior_now)
         self._looks.setdefault(look, [])
-        before = self.trial_modules()
+        before, tentative = self.trial_modules(), self.trial_modules(likeliest=True)
         self._join(look, [int(g) for g in same if int(g) != look and int(g) in self._looks])
         self._looks[look].append(len(self._trials))
         self._trials.append((look, *trial[:3], np.asarray(self._next_states, dtype=np.int64)))
@@ -330,11 +336,10 @@ class BayesianModules(BehaviorLearner):
             self._look_prior[g] = np.zeros(self.n_modules)  # a look's prior follows
             for k, j in ((k, j) for k, j in enumerate(renumber[:len(out)]) if j >= 0):
                 self._look_prior[g][j] = out[k]
-        after = self.trial_modules()
-        moved = [b if b < 0 or renumber is None else renumber[b] for b in before]
+        after, taught = self.trial_modules(), self.trial_modules(likeliest=True)
+        moved = [b if b < 0 or renumber is None else renumber[b] for b in tentative]
         options, scores = self.posterior(look)
-        likeliest = options[int(np.argmax(scores))]
-        module = after[-1] if after[-1] >= 0 or likeliest == NEW else likeliest
+        module = taught[-1]
         shown = np.full(self.n_modules, np.nan)  # Fig. 11: errors with Q before the trial
         for k, new in enumerate(range(old) if renumber is None else renumber):
             if new >= 0:
@@ -345,7 +350,7 @@ class BayesianModules(BehaviorLearner):
         return TrialResult(module=module, created=module in made,
                            reliability=self._spread(options, scores), action_value_error=shown,
                            n_transitions=len(trial[0]), decided=after[-1] >= 0,
-                           revised=renumber is not None or moved != after[:-1],
+                           revised=renumber is not None or moved != taught[:-1],
                            renumber=renumber)
 
     # --------------------------------------------------------------- internals
@@ -420,10 +425,8 @@ class BayesianModules(BehaviorLearner):
                       tops: Sequence[np.ndarray | None] = (None, None)) -> float:
         """Log predictive probability of ``data`` under a module's counts (None: a
         behaviour not learnt yet): of each kick's outcome, lost or kept and the reward's
-        bin, and of whether each trial starts seen round (a ball always is) or along an
-        axis (which axis bin follows how the object was put down, not its behaviour).
-        Where a kept object ends up is the planner's (eq. 2), not evidence: it follows
-        the shape of one object, and two cylinders of other lengths differ in it."""
+        bin, and of whether each trial starts seen round or along an axis. Not evidence:
+        moves, which axis bin a trial starts in, and where a kept object ends up (eq. 2)."""
         module, kappa = (self._zeros() if module is None else module), self.concentration
         axis_round = [np.array([c[:-1].sum(), c[-1]]) for c in (module.starts, data.starts)]
         kicks = self._kicks  # a move shows how the view turns, not how the object rolls

@@ -223,8 +223,8 @@ class Learner:
             self._renumber_behaviors(result.renumber)
         if result.revised:
             self._rebuild_behavior_net()
-        elif result.decided and module >= 0:
-            # B (section 2.4): the trial's frames are categorised by the identified behaviour
+        elif module >= 0:
+            # B (section 2.4): the trial's frames are categorised by its likeliest behaviour
             for x in self._trial_features:
                 self.behavior_net.train(x, module)
         self.hebbian.resize(self.behavior.n_modules, len(self.words))
@@ -277,11 +277,12 @@ class Learner:
 
     def _rebuild_behavior_net(self) -> None:
         """B afresh: every stored frame trained, in trial order, under its trial's module
-        now (a trial whose module is undecided teaches nothing)."""
+        now, as the behaviour learner's ``trial_modules(likeliest=True)`` says."""
         self.behavior_net = plugins.build("categorizer", self.config["behavior_categorizer"],
                                           key_path="learner.behavior_categorizer",
                                           dim=self.features.dim)
-        for (frames, _), module in zip(self._trial_store, self.behavior.trial_modules()):
+        taught = self.behavior.trial_modules(likeliest=True)
+        for (frames, _), module in zip(self._trial_store, taught):
             for x in frames if module >= 0 else ():
                 self.behavior_net.train(x, module)
 

@@ -46,7 +46,7 @@ class TrialResult:
     ``(M,)``: eq. (6) of each module over the trial (the posterior probability with
     ``bayesian_modules``), M counting a new module. ``action_value_error`` ``(M,)``: eq.
     (7) with each module's Q before the trial was learnt, a new module's after it learnt
-    it (nan: no evidence). ``decided`` False: a tentative guess that teaches nothing.
+    it (nan: no evidence). ``decided`` False: a tentative guess that no module learns.
     ``revised``: earlier trials changed module (the caller re-teaches what depends on the
     assignment, :meth:`BehaviorLearner.trial_modules`). ``renumber``: when modules were
     removed or renumbered, each old module's new index (-1: removed), else None.
@@ -122,15 +122,12 @@ class LearningModule:
             raise ValueError(f"gamma must be in (0, 1), got {gamma!r}")
         if not tolerance > 0.0:
             raise ValueError(f"tolerance must be > 0, got {tolerance!r}")
-        self.gamma = float(gamma)
-        self.tolerance = float(tolerance)
+        self.gamma, self.tolerance = float(gamma), float(tolerance)
         self.max_iterations = check_int("max_iterations", max_iterations, 1)
         self.transition_counts = np.zeros((self.n_states, self.n_actions, self.n_states + 1))
         self.reward_sums = np.zeros((self.n_states, self.n_actions))
         self.q = np.zeros((self.n_states, self.n_actions))
-        self.planning_iterations = 0
-        self.planning_converged = True
-        self.n_trials = 0
+        self.planning_iterations, self.planning_converged, self.n_trials = 0, True, 0
 
     # ------------------------------------------------------------- predictor
     @property
@@ -350,8 +347,9 @@ class BehaviorLearner(Plugin):
     def end_trial(self, look: int | None = None, same: Sequence[int] = ()) -> TrialResult:
         raise NotImplementedError
 
-    def trial_modules(self) -> list[int]:
-        """The module of every trial so far (needed only of learners that revise)."""
+    def trial_modules(self, likeliest: bool = False) -> list[int]:
+        """The module of every trial so far, or with ``likeliest`` what the behaviour
+        categoriser is taught of it (-1: nothing); needed only of learners that revise."""
         raise NotImplementedError
 
     def state_dict(self) -> dict[str, Any]:

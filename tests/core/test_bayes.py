@@ -379,6 +379,23 @@ def test_an_undecided_look_waits_and_teaches_no_module():
         np.testing.assert_array_equal(m.transition_counts, counts)
 
 
+def test_an_undecided_look_is_taught_to_the_categoriser_as_its_likeliest_known_module():
+    """A rolls in state 0, B slides there. A look that rolls once, with odds of 30 nats
+    asked for, waits: no module's counts learn it (trial_modules -1), but what the
+    behaviour categoriser is taught of it is A, its likeliest option; with a behaviour
+    not learnt yet made likelier than any module (alpha 1e9), nothing."""
+    for alpha, expected in ((1.0, 0), (1e9, -1)):
+        learner = make()
+        for look, r in ((0, ROLL), (1, SLIDE)):
+            for _ in range(3):
+                trial(learner, look, [(0, r)] * 2)
+        assert learner.trial_modules() == [0] * 3 + [1] * 3
+        learner.decision_log_odds, learner.alpha = 30.0, alpha
+        result = trial(learner, 2, [(0, ROLL)])
+        assert not result.decided and learner.trial_modules()[-1] == -1
+        assert learner.trial_modules(likeliest=True)[-1] == result.module == expected
+
+
 # ------------------------------------------------------------------ acting
 
 def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
