@@ -376,6 +376,7 @@ class BayesianModules(BehaviorLearner):
         self._settled = False
         self._candidates: list[int] = []
         self._new = self._zeros()
+        self._seen = self._new.next
         self._weights = np.zeros(0)
         self._probabilities = np.zeros(0)
 
@@ -442,8 +443,9 @@ class BayesianModules(BehaviorLearner):
         learnt yet among them, predicting from the look's own trials)."""
         extra = self._counts_of(*self._running()) if self._states else None
         options, scores = self.posterior(self._look, extra)
-        self._candidates, self._new = options, self._look_total(self._look) + (
-            extra or self._zeros())
+        running = self._zeros() if extra is None else extra
+        self._candidates, self._new = options, self._look_total(self._look) + running
+        self._seen = sum((c.next for c in self._trial_counts), running.next)  # moves' outcomes
         weights = np.exp(scores - scores.max())
         self._weights = weights / weights.sum()
         self._probabilities = self._spread(options, scores)
@@ -543,8 +545,8 @@ class BayesianModules(BehaviorLearner):
         (posterior ``weights``) from its outcome (lost or not, the reward's bin): the
         mixture's entropy less the candidates' mean entropy; a move's is 0. ``Q_id = gain
         + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, P the mixture's eq. (2) after a
-        kick and what the moves of every stored trial did after a move (a move turns the
-        view, whatever the object), the terminal worth 0; ``d`` is gamma after a kick and
+        kick and what the moves of every trial, the running one too, did after a move (a move
+        turns the view, whatever the object), the terminal worth 0; ``d`` is gamma after a kick and
         :data:`MOVE_DECAY` after a move: a gain is bounded, so with gamma after every
         step a kick in a pose that tells little would beat one two moves away that tells
         much."""
@@ -564,9 +566,7 @@ class BayesianModules(BehaviorLearner):
         gain[:, moves] = 0.0  # a move shows how the view turns, not the object
         p_next = sum(wm * backed_off(c.next, self.concentration)
                      for wm, c in zip(w, counts))[:, :, :self.n_states]
-        running = self._counts_of(*self._running()).next if self._states else 0.0
-        seen = sum((c.next for c in self._trial_counts), running + self._zeros().next)
-        p_next[:, moves] = backed_off(seen, self.concentration)[:, moves, :self.n_states]
+        p_next[:, moves] = backed_off(self._seen, self.concentration)[:, moves, :self.n_states]
         decay = np.full(self.n_actions, self.gamma)
         decay[moves] = MOVE_DECAY
         values = gain
