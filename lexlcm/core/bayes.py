@@ -389,9 +389,9 @@ class BayesianModules(BehaviorLearner):
     def _counts_of(self, s, a, r, s2, terminal) -> _Counts:
         c = self._zeros()
         np.add.at(c.next, (s, a, np.where(terminal, self.n_states, s2)), 1.0)
-        low, high, w = soft_bins(self.reward_bins, r)  # a lost kick's distance is the object's
-        np.add.at(c.bins, (s, a, low), (1.0 - w) * ~terminal)
-        np.add.at(c.bins, (s, a, high), w * ~terminal)
+        low, high, w = soft_bins(self.reward_bins, r)
+        np.add.at(c.bins, (s, a, low), 1.0 - w)
+        np.add.at(c.bins, (s, a, high), w)
         np.add.at(c.rewards, (s, a), r)
         if len(s):
             c.starts[s[0]] += 1.0
@@ -553,13 +553,13 @@ class BayesianModules(BehaviorLearner):
         counts = [(self._zeros() if new is None else new) if m == NEW
                   else _Counts.of(self.modules[m]) for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
-        lost = [backed_off(c.lost, self.concentration) for c in counts]
-        joint = np.stack([np.concatenate([p[:, :, 1:], p[:, :, :1] * backed_off(
-            c.bins, self.concentration)], axis=2) for p, c in zip(lost, counts)])
+        joint = np.stack([backed_off(c.lost, self.concentration)[:, :, :, None]
+                          * backed_off(c.bins, self.concentration)[:, :, None, :]
+                          for c in counts])
         mixture = np.tensordot(w, joint, axes=1)
 
         def entropy(p: np.ndarray) -> np.ndarray:
-            return -(p * np.log(np.where(p > 0, p, 1.0))).sum(axis=-1)
+            return -(p * np.log(np.where(p > 0, p, 1.0))).sum(axis=(-2, -1))
 
         moves = list(self.moves)
         gain = np.maximum(entropy(mixture) - np.tensordot(w, entropy(joint), axes=1), 0.0)

@@ -94,8 +94,7 @@ def test_a_reward_is_shared_between_its_two_nearest_bins():
     (1.6-3.2) 2.2627, bin 7 (open) 3.2 sqrt(2) = 4.5255, bin 1 (0.05-0.1) 0.0707.
     1.58: log(1.58 / 1.1314) / log 2 = 0.4819 of bin 6, the rest in bin 5; the edge 1.6
     halves; 0.0 (did not move) is bin 0 whole; 0.06, below bin 1's centre, is bin 1
-    whole; 10, above the last centre, is bin 7 whole. A kick that lost the object counts
-    in no bin: how far it rolled is the object's (its mass, its size), not its behaviour's."""
+    whole; 10, above the last centre, is bin 7 whole."""
     edges = [0.05, 0.1, 0.2, 0.4, 0.8, 1.6, 3.2]
     low, high, w = soft_bins(edges, np.array([0.0, 0.06, 1.58, 1.6, 10.0]))
     np.testing.assert_array_equal(low, [0, 1, 5, 5, 7])
@@ -104,12 +103,10 @@ def test_a_reward_is_shared_between_its_two_nearest_bins():
                                    0.5, 0.0], atol=1e-12)
     assert w[2] == pytest.approx(0.4819, abs=1e-4)
     learner = BayesianModules(n_states=1, n_actions=1, seed=0, reward_bins=edges)
-    counts = learner._counts_of(np.array([0, 0, 0]), np.array([0, 0, 0]),
-                                np.array([1.58, 1.6, 2.5]), np.array([0, 0, 0]),
-                                np.array([False, False, True]))
+    counts = learner._counts_of(np.array([0, 0]), np.array([0, 0]), np.array([1.58, 1.6]),
+                                np.array([0, 0]), np.array([True, True]))
     np.testing.assert_allclose(counts.bins[0, 0], [0, 0, 0, 0, 0, 1.0181, 0.9819, 0],
                                atol=1e-4)
-    np.testing.assert_array_equal(counts.lost[0, 0], [2, 1])  # kept twice, lost once
 
 
 def test_where_a_kept_object_ends_up_is_not_evidence():
@@ -430,21 +427,21 @@ def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
 
 def test_the_identification_plan_circles_to_the_pose_that_tells_most():
     """States 0 -> 1 -> 2 by circling (action 1, a move). Module A rolled the object
-    once in six kicks in state 0 and always in state 2; module B always slid it. A
+    once in four kicks in state 0 and always in state 2; module B always slid it. A
     kick in 0 tells them apart a little, one in 2 (two moves away) much. A move spends
     no kick, so the plan decays it by MOVE_DECAY, not gamma, and circles from 0; with
     gamma after the moves too (the circling not declared a move) it kicks in 0. A move's
     own outcome is worth nothing to the plan: its value is MOVE_DECAY times where it
-    leads, and where it leads is what the moves of all eleven circling trials did:
-    0 -> 1 eleven times, 1 -> 2 eleven times. By hand, the back-off of circling: outcome
+    leads, and where it leads is what the moves of all seven circling trials did:
+    0 -> 1 seven times, 1 -> 2 seven times. By hand, the back-off of circling: outcome
     1 seen in one state, 2 in one, so base = ((0, 1, 1, 0) + 1/4) / (2 + 1) and
-    P(1 | 0, circle) = (11 + 5/12) / 12."""
+    P(1 | 0, circle) = (7 + 5/12) / 8."""
     circle = 1
 
     def learner(moves):
         lr = BayesianModules(n_states=3, n_actions=2, seed=0, reward_bins=[1.0], moves=moves)
         for look, far in ((0, ROLL), (1, SLIDE)):
-            for t in range(6):
+            for t in range(4):
                 lr.begin_trial((), look)
                 if look == 0 and t == 0:
                     lr.observe(0, KICK, ROLL, -1, True)
@@ -462,8 +459,8 @@ def test_the_identification_plan_circles_to_the_pose_that_tells_most():
     moving, all_decayed = learner((circle,)), learner(())
     values = moving.identification_values(moving._candidates, moving._weights, moving._new)
     base = (np.array([0.0, 1.0, 1.0, 0.0]) + 0.25) / 3.0
-    p_circle = (np.array([[0.0, 11, 0, 0], [0, 0, 11, 0], [0, 0, 0, 0]]) + base) / [[12], [12], [1]]
-    assert p_circle[0, 1] == pytest.approx((11 + 5 / 12) / 12)
+    p_circle = (np.array([[0.0, 7, 0, 0], [0, 0, 7, 0], [0, 0, 0, 0]]) + base) / [[8], [8], [1]]
+    assert p_circle[0, 1] == pytest.approx((7 + 5 / 12) / 8)
     np.testing.assert_allclose(values[:, circle],
                                MOVE_DECAY * p_circle[:, :3] @ values.max(axis=1), rtol=1e-8)
     assert values[2, KICK] > values[0, KICK]
