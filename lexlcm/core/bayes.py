@@ -232,13 +232,12 @@ class BayesianModules(BehaviorLearner):
 
     def trial_modules(self, likeliest: bool = False) -> list[int]:
         """The module of every stored trial now (-1: its look is undecided); with
-        ``likeliest`` an undecided look's likeliest known module, the behaviour it most
-        resembles (what the behaviour categoriser is taught; -1: no module known)."""
+        ``likeliest`` an undecided look's likeliest option if it is a known module (what
+        the behaviour categoriser is taught; -1: a behaviour not learnt yet is likelier)."""
         best = {g: self._module_of.get(g, NEW) for g in self._looks}
         for g in (g for g in self._looks if likeliest and g not in self._module_of):
             options, scores = self.posterior(g)
-            known = [(scores[i], -i) for i, m in enumerate(options) if m != NEW]
-            best[g] = options[-max(known)[1]] if known else NEW
+            best[g] = options[int(np.argmax(scores))]
         return [best[t[0]] for t in self._trials]
 
     def posterior(self, look: int, extra: _Counts | None = None,
