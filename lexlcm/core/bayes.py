@@ -322,9 +322,9 @@ class BayesianModules(BehaviorLearner):
             self._clear_trial()
             return TrialResult(-1, False, np.full(self.n_modules, np.nan), errors, 0)
         look = self._look if look is None else int(look)
+        before, tentative = self.trial_modules(), self.trial_modules(likeliest=True)
         self._look_prior.setdefault(look, self._prior_now)
         self._looks.setdefault(look, [])
-        before, tentative = self.trial_modules(), self.trial_modules(likeliest=True)
         self._join(look, [int(g) for g in same if int(g) != look and int(g) in self._looks])
         self._looks[look].append(len(self._trials))
         self._trials.append((look, *trial[:3], np.asarray(self._next_states, dtype=np.int64)))
@@ -445,7 +445,7 @@ class BayesianModules(BehaviorLearner):
         options, scores = self.posterior(self._look, extra)
         running = self._zeros() if extra is None else extra
         self._candidates, self._new = options, self._look_total(self._look) + running
-        self._seen = sum((c.next for c in self._trial_counts), running.next)  # moves' outcomes
+        self._seen = sum((self._look_total(g).next for g in self._looks), running.next)  # moves
         weights = np.exp(scores - scores.max())
         self._weights = weights / weights.sum()
         self._probabilities = self._spread(options, scores)
