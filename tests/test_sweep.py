@@ -366,3 +366,36 @@ def test_runs_at_once_are_spread_over_the_cpus(jobs, cpus, want):
     from lexlcm.experiment.sweep import slot_cpus
 
     assert [slot_cpus(slot, jobs, cpus) for slot in range(len(want))] == want
+
+
+def test_the_last_run_of_a_sweep_gets_the_cpus_of_the_slots_that_ended(tmp_path):
+    """LocalPool.widen: a run (here a shell with a child) pinned to its slot's CPU is
+    moved, with its child, to every CPU of the sweep once it is the only run left."""
+    import os
+
+    from lexlcm.experiment.sweep import LocalPool, RunOptions
+
+    cpus = sorted(os.sched_getaffinity(0))
+    pool = LocalPool(2, RunOptions(restart_dead=False, record=False))
+    proc = subprocess.Popen(["sh", "-c", "sleep 30 & wait"])
+    child = None
+    try:
+        os.sched_setaffinity(proc.pid, cpus[-1:])
+        deadline = time.monotonic() + 10
+        while not (children := Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
+                   .read_text().split()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert children, "the shell started no child"
+        child = int(children[0])
+        assert os.sched_getaffinity(child) == set(cpus[-1:])  # inherited the pin
+        pool.active[proc.pid] = (None, proc, tmp_path / "run.log")
+        pool.slots[proc.pid] = 1
+        pool.widen()
+        assert os.sched_getaffinity(proc.pid) == set(cpus)
+        assert os.sched_getaffinity(child) == set(cpus)
+        assert pool.slots == {proc.pid: 0}
+    finally:
+        if child is not None:
+            os.kill(child, signal.SIGKILL)
+        proc.kill()
+        proc.wait()

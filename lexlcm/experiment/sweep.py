@@ -407,6 +407,33 @@ def slot_cpus(slot: int, jobs: int, cpus: Sequence[int]) -> list[int]:
     return cpus[slot * share:(slot + 1) * share]
 
 
+def _descendants(pid: int) -> list[int]:
+    """The processes below ``pid`` (from ``/proc``; none where there is no ``/proc``)."""
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            # the command name in parentheses may hold spaces: the fields follow its ")"
+            ppid = int(entry.read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        children.setdefault(ppid, []).append(int(entry.parent.name))
+    found, todo = [], [pid]
+    while todo:
+        for child in children.get(todo.pop(), []):
+            found.append(child)
+            todo.append(child)
+    return found
+
+
+def _threads(pids: Iterable[int]) -> list[int]:
+    """The thread ids of ``pids`` (each pid itself where ``/proc`` does not list them)."""
+    tids = []
+    for pid in pids:
+        listed = [int(t.name) for t in Path(f"/proc/{pid}/task").glob("[0-9]*")]
+        tids.extend(listed or [pid])
+    return tids
+
+
 def _last_error(log_path: Path, code: int) -> str:
     try:
         lines = [ln for ln in log_path.read_text(errors="replace").splitlines() if ln.strip()]
@@ -472,6 +499,20 @@ class LocalPool:
     @property
     def running(self) -> int:
         return len(self.active)
+
+    def widen(self) -> None:
+        """Give the runs still going the CPUs of the slots that have ended (no run is left
+        to start): each run's processes, threads included, move to its share of this
+        sweep's CPUs among the runs now, so the last run of a sweep has them all. A
+        run's results do not depend on its CPUs (tests/world/test_split_render.py)."""
+        for slot, pid in enumerate(sorted(self.slots, key=self.slots.get)):
+            self.slots[pid] = slot
+            cpus = slot_cpus(slot, len(self.slots), self.cpus)
+            for tid in _threads([pid, *_descendants(pid)]):
+                try:
+                    os.sched_setaffinity(tid, cpus)
+                except OSError:  # ended meanwhile
+                    pass
 
     def wait(self, timeout: float) -> list[tuple[PlannedRun, str | None]]:
         """The runs that ended within ``timeout`` seconds, each with its error or None."""
@@ -611,6 +652,9 @@ class RayPool:
     @property
     def running(self) -> int:
         return len(self.active)
+
+    def widen(self) -> None:
+        """Nothing: Ray places its tasks on the cluster's CPUs itself."""
 
     def wait(self, timeout: float) -> list[tuple[PlannedRun, str | None]]:
         if not self.active:
@@ -820,6 +864,8 @@ def execute(runs: list[PlannedRun], out: Path, pool_factory, *, progress: bool =
                     (directory / "sweep_run.json").write_text(json.dumps(run.tag) + "\n")
                     pool.start(run, directory)
                 ended = pool.wait(0.5)
+                if ended and not queue and pool.running:
+                    pool.widen()
                 failures = 0
                 for run, error in ended:
                     run.summary = None if error else finished_summary(out / run.rel)
