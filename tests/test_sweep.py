@@ -373,21 +373,21 @@ def test_the_last_run_of_a_sweep_gets_the_cpus_of_the_slots_that_ended(tmp_path)
     moved, with its child, to every CPU of the sweep once it is the only run left."""
     import os
 
-    from lexlcm.experiment.sweep import LocalPool, RunOptions
+    from lexlcm.experiment.sweep import LocalPool, RunOptions, _descendants
 
     cpus = sorted(os.sched_getaffinity(0))
     pool = LocalPool(2, RunOptions(restart_dead=False, record=False))
-    proc = subprocess.Popen(["sh", "-c", "sleep 30 & wait"])
+    # pinned before it execs, as LocalPool.start pins a run: its child inherits the pin
+    proc = subprocess.Popen(["sh", "-c", "sleep 30 & wait"],
+                            preexec_fn=lambda: os.sched_setaffinity(0, cpus[-1:]))
     child = None
     try:
-        os.sched_setaffinity(proc.pid, cpus[-1:])
         deadline = time.monotonic() + 10
-        while not (children := Path(f"/proc/{proc.pid}/task/{proc.pid}/children")
-                   .read_text().split()) and time.monotonic() < deadline:
+        while not (children := _descendants(proc.pid)) and time.monotonic() < deadline:
             time.sleep(0.05)
         assert children, "the shell started no child"
-        child = int(children[0])
-        assert os.sched_getaffinity(child) == set(cpus[-1:])  # inherited the pin
+        child = children[0]
+        assert os.sched_getaffinity(child) == set(cpus[-1:])
         pool.active[proc.pid] = (None, proc, tmp_path / "run.log")
         pool.slots[proc.pid] = 1
         pool.widen()
