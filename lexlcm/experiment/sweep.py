@@ -407,8 +407,8 @@ def slot_cpus(slot: int, jobs: int, cpus: Sequence[int]) -> list[int]:
     return cpus[slot * share:(slot + 1) * share]
 
 
-def _descendants(pid: int) -> list[int]:
-    """The processes below ``pid`` (from ``/proc``; none where there is no ``/proc``)."""
+def _children() -> dict[int, list[int]]:
+    """Each process's children, from ``/proc`` (empty where there is no ``/proc``)."""
     children: dict[int, list[int]] = {}
     for entry in Path("/proc").glob("[0-9]*/stat"):
         try:
@@ -417,6 +417,12 @@ def _descendants(pid: int) -> list[int]:
         except (OSError, IndexError, ValueError):
             continue
         children.setdefault(ppid, []).append(int(entry.parent.name))
+    return children
+
+
+def _descendants(pid: int, children: dict[int, list[int]] | None = None) -> list[int]:
+    """The processes below ``pid`` (``children``: :func:`_children`, read now if None)."""
+    children = _children() if children is None else children
     found, todo = [], [pid]
     while todo:
         for child in children.get(todo.pop(), []):
@@ -505,10 +511,11 @@ class LocalPool:
         to start): each run's processes, threads included, move to its share of this
         sweep's CPUs among the runs now, so the last run of a sweep has them all. A
         run's results do not depend on its CPUs (tests/world/test_split_render.py)."""
+        children = _children()  # one read of /proc for every run
         for slot, pid in enumerate(sorted(self.slots, key=self.slots.get)):
             self.slots[pid] = slot
             cpus = slot_cpus(slot, len(self.slots), self.cpus)
-            for tid in _threads([pid, *_descendants(pid)]):
+            for tid in _threads([pid, *_descendants(pid, children)]):
                 try:
                     os.sched_setaffinity(tid, cpus)
                 except OSError:  # ended meanwhile
