@@ -135,6 +135,66 @@ def test_the_previous_checkpoint_is_kept(tmp_path):
     assert len(list(tmp_path.glob("arrays-*.npz"))) == 2
 
 
+def test_arrays_of_each_dtype_share_one_member_and_come_back_exactly(tmp_path):
+    tree = {"format": 1, "counts": np.arange(6.0).reshape(2, 3), "empty": np.zeros((0, 3)),
+            "index": np.array([[3, -1]], dtype=np.int64), "flags": np.array([True, False]),
+            "scalar": np.array(2.5), "nested": [np.full(4, np.nan), {"row": np.arange(3)}],
+            "fortran": np.asfortranarray(np.arange(6.0).reshape(3, 2))}
+    save_tree(tree, tmp_path)
+    with np.load(arrays_of(tmp_path), allow_pickle=False) as npz:
+        # float64, int64, bool: three members for seven arrays
+        assert sorted(str(npz[k].dtype) for k in npz.files) == ["bool", "float64", "int64"]
+    loaded = load_tree(tmp_path)
+    assert canonical(loaded) == canonical(tree)
+    # each array has memory of its own, not a view into its dtype's member
+    assert not np.shares_memory(loaded["counts"], loaded["fortran"])
+    # in its memory order, as np.save keeps it (sums may depend on it)
+    assert loaded["fortran"].flags.f_contiguous and not loaded["fortran"].flags.c_contiguous
+    assert loaded["counts"].flags.c_contiguous
+
+
+def write_checkpoint(directory: Path, arrays: dict[str, np.ndarray], tree: dict) -> None:
+    """A checkpoint made by hand, digests right, from ``arrays`` and a JSON ``tree``."""
+    import hashlib
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    blob = buf.getvalue()
+    digest = hashlib.sha256(blob).hexdigest()
+    name = "arrays-0123456789abcdef.npz"
+    (directory / name).write_bytes(blob)
+    (directory / CURRENT).write_text(json.dumps({"arrays": name, "sha256": digest, "tree": tree,
+                                                 "digest": core._whole_digest(digest, tree)}))
+
+
+def test_a_checkpoint_of_one_member_per_array_still_loads(tmp_path):
+    write_checkpoint(tmp_path, {"a0": np.arange(3.0), "a1": np.eye(2)},
+                     {"trials_done": 2, "x": {"__array__": "a0"}, "y": [{"__array__": "a1"}]})
+    tree = load_tree(tmp_path)
+    assert canonical(tree) == canonical({"trials_done": 2, "x": np.arange(3.0),
+                                         "y": [np.eye(2)]})
+
+
+@pytest.mark.parametrize("ref", [["p0", 2, [2]], ["p0", -1, [1]], ["p0", 0, [2, 2]]])
+def test_a_slice_outside_its_member_is_refused(tmp_path, ref):
+    write_checkpoint(tmp_path, {"p0": np.arange(3.0)}, {"x": {"__slice__": ref}})
+    with pytest.raises(CheckpointError, match="inconsistent checkpoint") as refused:
+        load_tree(tmp_path)
+    assert str(tmp_path / CURRENT) in str(refused.value)
+
+
+def test_the_previous_checkpoint_is_kept_without_hard_links(tmp_path, monkeypatch):
+    def no_links(src, dst):
+        raise OSError("hard links not supported")
+
+    monkeypatch.setattr(core.os, "link", no_links)
+    first, second = make_checkpoints(tmp_path)
+    assert canonical(load_tree(tmp_path)) == canonical(second)
+    assert canonical(load_tree(tmp_path, name=PREVIOUS)) == canonical(first)
+    assert not list(tmp_path.glob(".*.tmp*"))
+
+
 def flip_byte(path: Path) -> None:
     blob = bytearray(path.read_bytes())
     blob[len(blob) // 2] ^= 0x01
@@ -207,21 +267,11 @@ def test_a_save_killed_midway_leaves_the_last_checkpoint_current(tmp_path, monke
 
 
 def test_an_object_array_is_refused_on_save_and_on_load(tmp_path):
-    import hashlib
-    import io
-
     with pytest.raises(CheckpointError, match="object array"):
         save_tree({"x": np.array([{"a": 1}], dtype=object)}, tmp_path)
     # a hand-made checkpoint whose npz holds a pickled object array
-    buf = io.BytesIO()
-    np.savez(buf, a0=np.array([{"a": 1}], dtype=object))
-    blob = buf.getvalue()
-    digest = hashlib.sha256(blob).hexdigest()
-    name = "arrays-0123456789abcdef.npz"
-    (tmp_path / name).write_bytes(blob)
-    tree = {"x": {"__array__": "a0"}}
-    (tmp_path / CURRENT).write_text(json.dumps({"arrays": name, "sha256": digest, "tree": tree,
-                                                "digest": core._whole_digest(digest, tree)}))
+    write_checkpoint(tmp_path, {"a0": np.array([{"a": 1}], dtype=object)},
+                     {"x": {"__array__": "a0"}})
     with pytest.raises(CheckpointError, match="unreadable arrays"):
         load_tree(tmp_path)
 

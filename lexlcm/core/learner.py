@@ -456,25 +456,48 @@ def _nearest(frames: list[np.ndarray], stored: np.ndarray) -> float:
     return min(float(chi_square_to_many(x, stored).min()) for x in frames)
 
 
-def _split(tree: Any, arrays: dict[str, np.ndarray], path: str) -> Any:
+def _split(tree: Any, packed: dict[str, list], path: str) -> Any:
+    """The JSON skeleton of ``tree``; its arrays go into ``packed`` (see :func:`_packed`).
+
+    Each array becomes ``{"__slice__": [key, offset, shape]}``: a stretch of the one
+    flat array that holds every array of its dtype, so a checkpoint's arrays file has
+    a few entries, not one per array (a zip member each is most of a save's time).
+    """
     if isinstance(tree, np.ndarray):
         if tree.dtype == object:
             raise CheckpointError(f"refusing to save an object array at {path}")
-        key = f"a{len(arrays)}"
-        arrays[key] = tree
-        return {"__array__": key}
+        entry = packed.setdefault(tree.dtype.str, [f"p{len(packed)}", [], 0])
+        ref = [entry[0], entry[2], list(tree.shape)]
+        # memory order kept as np.save keeps it: results may depend on it
+        order = "F" if tree.flags.f_contiguous and not tree.flags.c_contiguous else "C"
+        entry[1].append(tree.ravel(order=order))
+        entry[2] += tree.size
+        return {"__slice__": ref + ["F"] if order == "F" else ref}
     if isinstance(tree, dict):
-        return {str(k): _split(v, arrays, f"{path}/{k}") for k, v in tree.items()}
+        return {str(k): _split(v, packed, f"{path}/{k}") for k, v in tree.items()}
     if isinstance(tree, (list, tuple)):
-        return [_split(v, arrays, f"{path}/{i}") for i, v in enumerate(tree)]
+        return [_split(v, packed, f"{path}/{i}") for i, v in enumerate(tree)]
     if isinstance(tree, np.generic):
         return tree.item()
     return tree
 
 
+def _packed(packed: dict[str, list]) -> dict[str, np.ndarray]:
+    """The flat array of each dtype that :func:`_split` collected, by key."""
+    return {key: np.concatenate(parts) for key, parts, _ in packed.values()}
+
+
 def _join(tree: Any, arrays) -> Any:
     if isinstance(tree, dict):
-        if set(tree) == {"__array__"}:
+        if set(tree) == {"__slice__"}:
+            key, offset, shape, *order = tree["__slice__"]
+            flat = arrays[key]
+            size = math.prod(shape)
+            if not isinstance(offset, int) or offset < 0 or offset + size > flat.size:
+                raise ValueError(f"slice {offset}+{size} outside {key} of {flat.size}")
+            order = "F" if order == ["F"] else "C"
+            return flat[offset:offset + size].reshape(shape, order=order).copy(order=order)
+        if set(tree) == {"__array__"}:  # a checkpoint written one array to a zip member
             return arrays[tree["__array__"]]
         return {k: _join(v, arrays) for k, v in tree.items()}
     if isinstance(tree, list):
@@ -491,6 +514,22 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def _keep_as(current: Path, previous: Path, data: bytes) -> None:
+    """Make ``previous`` the file ``current`` is (whose bytes are ``data``), atomically.
+
+    A hard link to the written, fsynced file: nothing is written again. Where the
+    file system has no hard links, a copy written as :func:`_atomic_write` does.
+    """
+    tmp = previous.with_name(f".{previous.name}.tmp{os.getpid()}")
+    try:
+        tmp.unlink(missing_ok=True)
+        os.link(current, tmp)
+    except OSError:
+        _atomic_write(previous, data)
+        return
+    os.replace(tmp, previous)
+
+
 def save_tree(tree: dict[str, Any], directory: Path) -> Path:
     """Save a state tree as ``state.json`` + ``arrays-<sha>.npz``, atomically.
 
@@ -503,19 +542,19 @@ def save_tree(tree: dict[str, Any], directory: Path) -> Path:
     import io
 
     directory.mkdir(parents=True, exist_ok=True)
-    arrays: dict[str, np.ndarray] = {}
-    skeleton = _split(tree, arrays, "")
+    packed: dict[str, list] = {}
+    skeleton = _split(tree, packed, "")
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    np.savez(buf, **_packed(packed))
     blob = buf.getvalue()
     digest = hashlib.sha256(blob).hexdigest()
     # The arrays go first under a name tied to the whole checkpoint (two generations
     # never share a file: damage to one leaves the other whole); state.json, renamed
     # last, is what makes the new checkpoint current.
-    name = hashlib.sha256(blob + json.dumps(skeleton).encode()).hexdigest()[:16]
-    _atomic_write(directory / f"arrays-{name}.npz", blob)
-    meta = {"arrays": f"arrays-{name}.npz", "sha256": digest, "tree": skeleton,
-            "digest": _whole_digest(digest, skeleton)}
+    whole = _whole_digest(digest, skeleton)
+    name = f"arrays-{whole[:16]}.npz"
+    _atomic_write(directory / name, blob)
+    meta = {"arrays": name, "sha256": digest, "tree": skeleton, "digest": whole}
     text = json.dumps(meta).encode()
     current = directory / CURRENT
     if current.exists():
@@ -525,7 +564,7 @@ def save_tree(tree: dict[str, Any], directory: Path) -> Path:
         except CheckpointError:
             old = None  # keep the previous good one instead of a damaged one
         if old is not None and old != text:
-            _atomic_write(directory / PREVIOUS, old)
+            _keep_as(current, directory / PREVIOUS, old)
     _atomic_write(current, text)
     keep = {meta["arrays"]}
     try:
@@ -627,9 +666,11 @@ def load_tree(directory: Path, *, name: str = CURRENT, _hint: bool = True) -> di
                                   f"({e})") from e
         try:
             return _join(meta["tree"], arrays)
-        except (KeyError, TypeError, AttributeError) as e:
+        except KeyError as e:
             raise CheckpointError(f"{state}: inconsistent checkpoint (array {e} "
                                   "missing)") from e
+        except (TypeError, AttributeError, ValueError) as e:
+            raise CheckpointError(f"{state}: inconsistent checkpoint ({str(e)[:80]})") from e
     except CheckpointError as e:
         if not _hint or name != CURRENT:
             raise
