@@ -142,15 +142,24 @@ def save_test_images(path: str | Path, images: Mapping[str, np.ndarray]) -> Path
     return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
 
 
+def check_test_images(path: str | Path) -> None:
+    """What :func:`load_test_images` checks of the file's form, without reading its arrays."""
+    _arrays(path, read=False)
+
+
 def load_test_images(path: str | Path) -> dict[str, np.ndarray]:
     """Read a test-image set written by :func:`save_test_images` (``allow_pickle=False``).
 
     Raises:
         ConfigError: the file is missing, not an ``.npz``, or lacks an array.
     """
+    return _arrays(path, read=True)
+
+
+def _arrays(path: str | Path, read: bool) -> dict[str, Any]:
     try:
         with np.load(path, allow_pickle=False) as data:
-            out = {k: data[k] for k in data.files}
+            out = {k: data[k] if read else None for k in data.files}
     except (OSError, ValueError) as e:
         raise ConfigError(f"cannot read test images: {e}", source=str(path)) from e
     missing = [k for k in FIELDS if k not in out]

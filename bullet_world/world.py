@@ -292,6 +292,8 @@ class World:
         self._robot: RobotBody | None = None
         self._floor = -1
         self._trial: _Trial | None = None
+        self._scenes = 0  # scenes built: with the physics steps, what a prepared trial checks
+        self._prepared: tuple[tuple, np.ndarray, tuple[int, int]] | None = None
         self._reset_scene()
 
     # ------------------------------------------------------------------ lifecycle
@@ -364,14 +366,50 @@ class World:
             KeyError: unknown object name.
             ValueError: negative index.
         """
-        self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
+        prepared, self._prepared = self._prepared, None
+        key = (object_name, trial_index, relative_yaw_deg)
+        if prepared is not None and prepared[0] == key and prepared[2] == self._scene_state():
+            rgb = prepared[1]
+        else:
+            self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
+            rgb = self.render()
         self._trial = _Trial(object_name=object_name, index=int(trial_index),
                              max_kicks=int(max_kicks or self.config.max_kicks),
                              max_steps=int(max_steps or self.config.max_steps),
                              aim=np.random.default_rng([self.seed, _STREAM_AIM,
                                                         int(trial_index)]))
-        return Observation(rgb=self.render(), object_name=object_name, index=int(trial_index),
+        return Observation(rgb=rgb, object_name=object_name, index=int(trial_index),
                            kind="trial", sim_time_s=self.sim_time_s)
+
+    def prepare_trial(self, object_name: str, trial_index: int, *,
+                      relative_yaw_deg: float | None = None) -> None:
+        """Set up the trial :meth:`start_trial` with these arguments begins, and draw its
+        first frame, without beginning it; that call then only begins it.
+
+        The world does between trials what it would do at the start, while its
+        caller (the node, between a trial's end and the next START) is idle: the
+        scene, the frame and everything after are those of a plain ``start_trial``.
+        Any other call in between (a step, a presentation, another start) makes
+        ``start_trial`` set the trial up again. Preparing the prepared trial again
+        does nothing.
+
+        Raises:
+            RuntimeError: a trial is running (preparing would end it).
+            KeyError, ValueError: as :meth:`start_trial`.
+        """
+        if self.trial_active:
+            raise RuntimeError(f"trial {self._trial.index} is running: prepare the next one "
+                               f"after it ends")
+        key = (object_name, trial_index, relative_yaw_deg)
+        if self._prepared is not None and self._prepared[0] == key \
+                and self._prepared[2] == self._scene_state():
+            return
+        self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
+        self._prepared = (key, self.render(), self._scene_state())
+
+    def _scene_state(self) -> tuple[int, int]:
+        """Changes whenever the scene is rebuilt or simulated."""
+        return self._scenes, self._physics_steps
 
     def present(self, object_name: str, index: int) -> Observation:
         """Place an object in front of the robot for the caregiver to label (no trial).
@@ -514,6 +552,7 @@ class World:
         if relative_yaw_deg is not None:
             object_yaw = robot_yaw + math.radians(relative_yaw_deg)
         self._reset_scene()
+        self._scenes += 1
         self._object = build_object(spec, ox, oy, object_yaw, client=self.client)
         self._robot = build_robot(self.config, rx, ry, robot_yaw, floor=self._floor,
                                   client=self.client)

@@ -8,6 +8,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
+from lexlcm.errors import LexlcmError
 from lexlcm.experiment import plots
 
 TRAINING = ["ball", "box", "cylinder", "car"]
@@ -170,3 +171,27 @@ def test_a_run_killed_before_its_first_trial_still_plots(tmp_path):
     """An events.jsonl with no trial, label or evaluation draws empty figures, no warning."""
     (tmp_path / "events.jsonl").write_text('{"event": "phase", "phase": 1}\n')
     assert len(plots.plot_results(tmp_path)) == 3
+
+
+def test_a_drawing_writes_what_plot_results_writes(tmp_path, events):
+    (tmp_path / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
+    drawing = plots.Drawing(tmp_path)
+    written = drawing.join()
+    assert [p.name for p in written] == ["fig11_action_value_error.png", "fig12_hebbian.png",
+                                         "fig13_success.png"]
+    for p in written:  # the second figure comes from the forked process
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_figure_that_fails_in_the_drawing_process_is_an_error(tmp_path, events,
+                                                                monkeypatch):
+    (tmp_path / "events.jsonl").write_text("".join(json.dumps(e) + "\n" for e in events))
+
+    def broken(events, path):
+        raise ValueError("no such data")
+
+    monkeypatch.setattr(plots, "fig12_hebbian", broken)
+    drawing = plots.Drawing(tmp_path)
+    with pytest.raises(LexlcmError, match="plot fig12_hebbian.png: the drawing process exited"):
+        drawing.join()
+    assert (tmp_path / "fig11_action_value_error.png").exists()

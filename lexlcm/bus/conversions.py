@@ -102,8 +102,9 @@ def image_from_msg(msg: camera_frame_t, *, channel: str = "CAMERA") -> np.ndarra
                         cv2.COLOR_YUV2RGB_UYVY)
 
 
-def image_digest(data: bytes) -> str:
-    """The digest a LABEL_QUERY names an image by: BLAKE2b-128 of its pixel bytes, in hex."""
+def image_digest(data: bytes | np.ndarray) -> str:
+    """The digest a LABEL_QUERY names an image by: BLAKE2b-128 of its pixel bytes, in hex
+    (``data``: the bytes, or a C-contiguous array of them, hashed without a copy)."""
     return hashlib.blake2b(data, digest_size=16).hexdigest()
 
 

@@ -742,6 +742,13 @@ class Requester:
         else:
             self.stats["stale_replies"] += 1
 
+    def tell(self, msg: Any) -> None:
+        """Publish ``msg`` with a new seq and wait for nothing: a request that its
+        replier never answers (a hint, such as WORLD_CONTROL PREPARE_TRIAL)."""
+        setattr(msg, self.seq_field, self.next_seq)
+        self.next_seq += 1
+        self.node.publish(self.request_channel, msg)
+
     def request(self, msg: Any, *, timeout_s: float | None = None,
                 retries: int | None = None) -> Any:
         """Send ``msg`` with a new seq and return the matching reply.

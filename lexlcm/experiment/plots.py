@@ -276,27 +276,80 @@ def sweep_success(sweep: dict[str, Any], path: Path) -> Path:
     return save(draw_success_over_seeds([curve], band="minmax"), path)
 
 
-def plot_results(directory: str | Path, dq_threshold: float | None = None) -> list[Path]:
-    """Draw every plot a results directory has data for; return the files written."""
-    directory = Path(directory)
-    written: list[Path] = []
+def _figures(directory: Path, dq_threshold: float | None) -> list[tuple[Any, tuple, Path]]:
+    """``(function, arguments, path)`` of every plot a results directory has data for."""
+    figures: list[tuple[Any, tuple, Path]] = []
     events_file = directory / "events.jsonl"
     if events_file.exists():
         events = read_events(events_file)
         if dq_threshold is None:
             dq_threshold = _dq_threshold(directory)
-        written.append(fig11_action_value_error(events, directory / "fig11_action_value_error.png",
-                                                dq_threshold))
-        written.append(fig12_hebbian(events, directory / "fig12_hebbian.png"))
-        written.append(fig13_success(events, directory / "fig13_success.png"))
+        path = directory / "fig11_action_value_error.png"
+        figures.append((fig11_action_value_error, (events, path, dq_threshold), path))
+        path = directory / "fig12_hebbian.png"
+        figures.append((fig12_hebbian, (events, path), path))
+        path = directory / "fig13_success.png"
+        figures.append((fig13_success, (events, path), path))
     sweep_file = directory / "sweep.json"
     # a grid's top-level sweep.json lists its runs; each group's has the success curves
     sweep = json.loads(sweep_file.read_text()) if sweep_file.exists() else {}
     if "success" in sweep:
-        written.append(sweep_success(sweep["success"], directory / "sweep_success.png"))
-    if not written:
+        path = directory / "sweep_success.png"
+        figures.append((sweep_success, (sweep["success"], path), path))
+    if not figures:
         raise LexlcmError(f"{directory}: no events.jsonl or sweep.json to plot")
-    return written
+    return figures
+
+
+def plot_results(directory: str | Path, dq_threshold: float | None = None) -> list[Path]:
+    """Draw every plot a results directory has data for; return the files written."""
+    return [draw(*args) for draw, args, _ in _figures(Path(directory), dq_threshold)]
+
+
+class Drawing:
+    """The plots of a results directory being drawn while the caller does other work.
+
+    The second figure is drawn by a forked process and the others by a thread of
+    this one, so that two cores draw at once; :meth:`join` waits for all. Start it
+    while this process has no other thread (a fork copies only the calling one).
+    """
+
+    def __init__(self, directory: str | Path, dq_threshold: float | None = None):
+        import multiprocessing
+        import threading
+
+        figures = _figures(Path(directory), dq_threshold)
+        self.paths = [path for _, _, path in figures]
+        forked = figures[1:2]
+        self._process = None
+        if forked:
+            draw, args, _ = forked[0]
+            self._process = multiprocessing.get_context("fork").Process(
+                target=draw, args=args, name=f"plot {forked[0][2].name}", daemon=True)
+            self._process.start()
+        self._error: BaseException | None = None
+        here = [figures[0], *figures[2:]]
+        self._thread = threading.Thread(target=self._draw, args=(here,), daemon=True)
+        self._thread.start()
+
+    def _draw(self, figures: list[tuple[Any, tuple, Path]]) -> None:
+        try:
+            for draw, args, _ in figures:
+                draw(*args)
+        except BaseException as e:  # re-raised by join, in the caller's thread
+            self._error = e
+
+    def join(self) -> list[Path]:
+        """The files written, once every figure is; the error of a figure that failed."""
+        self._thread.join()
+        if self._process is not None:
+            self._process.join()
+            if self._process.exitcode != 0:
+                raise LexlcmError(f"{self._process.name}: the drawing process exited with "
+                                  f"status {self._process.exitcode}")
+        if self._error is not None:
+            raise self._error
+        return self.paths
 
 
 def _dq_threshold(directory: Path) -> float:

@@ -243,6 +243,17 @@ def security_notes(config: Config, kinds: tuple[str, ...] = ("network", "import"
 RECORD_MAX_QUERY_BYTES = 65_536
 
 
+def _import_idly(module: str) -> None:
+    """Import ``module`` in this thread at the lowest CPU priority (Linux, where nice is
+    per thread), so that it takes only what the experiment's processes leave idle."""
+    if sys.platform.startswith("linux"):
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 19)
+        except OSError:
+            pass
+    importlib.import_module(module)
+
+
 def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
              progress: bool, resume: bool = False, record_all: bool = False) -> dict[str, Any]:
     """Run the experiment once; return its summary (also in ``out/summary.json``).
@@ -297,16 +308,23 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         for child in children:
             child.start(env)
         # matplotlib takes half a second to load: it loads while this process waits
-        plotting = threading.Thread(target=importlib.import_module,
-                                    args=("lexlcm.experiment.plots",), daemon=True)
+        plotting = threading.Thread(target=_import_idly, args=("lexlcm.experiment.plots",),
+                                    daemon=True)
         plotting.start()
         caregiver = children[-1]
+        drawing = None
         while True:
             monitor.poll(0.05)
             # One poll per child per pass: a caregiver that ends between two polls of its
             # own must read as finished, not as a child that died with status 0.
             codes = {child.name: child.proc.poll() for child in children}
             if codes[caregiver.name] == 0:
+                # the plots need only the event log: drawn while the others stop
+                monitor.close()
+                plotting.join()
+                from lexlcm.experiment.plots import Drawing
+
+                drawing = Drawing(out)
                 break
             for child in children:
                 code = codes[child.name]
@@ -333,16 +351,15 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         if recorder is not None:
             recorder.stop()
     summary_path = out / "summary.json"
-    if not summary_path.exists():
-        raise ChildDied(f"caregiver finished without writing {summary_path}")
-    summary = json.loads(summary_path.read_text())
-    summary["wall_seconds"] = round(time.monotonic() - t0, 3)
-    summary["restarts"] = {c.name: c.restarts for c in children}
-    summary_path.write_text(json.dumps(summary, indent=2) + "\n")
-    plotting.join()
-    from lexlcm.experiment.plots import plot_results
-
-    plot_results(out)
+    try:
+        if not summary_path.exists():
+            raise ChildDied(f"caregiver finished without writing {summary_path}")
+        summary = json.loads(summary_path.read_text())
+        summary["wall_seconds"] = round(time.monotonic() - t0, 3)
+        summary["restarts"] = {c.name: c.restarts for c in children}
+        summary_path.write_text(json.dumps(summary, indent=2) + "\n")
+    finally:
+        drawing.join()
     return summary
 
 

@@ -38,6 +38,7 @@ import os
 import sys
 import time
 from collections import Counter, defaultdict
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -145,7 +146,6 @@ class Caregiver:
         self.node.subscribe(LEARNER_STATUS, learner_status_t, self._on_status, queue="latest")
         self.node.subscribe(TRIAL_EVENT, trial_event_t, self._on_trial_event, queue="deep")
         self.node.subscribe(STEP_RESULT, step_result_t, self._on_step, queue="deep")
-        self.node.subscribe(CAMERA, camera_frame_t, self._on_frame, queue="latest")
         self.progress = 0
         self.counters: Counter[str] = Counter()
         self.node.add_counter_source(lambda: {"progress": self.progress,
@@ -281,6 +281,12 @@ class Caregiver:
         self.say("waiting for the learner")
         self.wait_for(lambda: self.status is not None, timeout_s, "the learner's first status")
         self.say("waiting for the world")
+        # a RESET sent before the world listens waits out a request timeout: its first
+        # heartbeat says it does (waited for as long as that timeout, no longer)
+        deadline = self.node.clock() + self.request_timeout_s
+        while not self.peer_alive(WORLD_NODE_NAMES) and self.node.clock() < deadline \
+                and not self.node.stop_requested:
+            self.node.spin_once(0.02)
         self.command(world_control_t.RESET)
 
     def wait_for_world(self) -> None:
@@ -292,11 +298,15 @@ class Caregiver:
             self.note(None)
 
     # ---------------------------------------------------------------- phases
-    def trial(self, trial_id: int, name: str, phase: int, phase_trial: int) -> dict[str, Any]:
+    def trial(self, trial_id: int, name: str, phase: int, phase_trial: int,
+              upcoming: tuple[int, str] | None = None) -> dict[str, Any]:
         """One interaction trial: START_TRIAL, then wait for the learner to finish it.
 
         If the trial is interrupted (the learner gives it up, or restarts), it is
-        started again from its beginning with a new command.
+        started again from its beginning with a new command. ``upcoming``, the id and
+        object of the trial that follows, is named to the world in a PREPARE_TRIAL
+        once the world has ended this one, so that it sets that trial up while the
+        learner ends this one.
         """
         # From the event log, not the learner's status: a learner that finished the
         # trial before this caregiver started (it restarted) already counts its module.
@@ -304,11 +314,14 @@ class Caregiver:
         control = self.control_msg(world_control_t.START_TRIAL, trial_id=trial_id,
                                    trial_index=trial_id, object_name=name, phase=str(phase),
                                    max_steps=self.config.data["learner"]["max_steps_per_trial"])
+        prepare = None if upcoming is None else self.control_msg(
+            world_control_t.PREPARE_TRIAL, trial_id=upcoming[0], trial_index=upcoming[0],
+            object_name=upcoming[1], phase=str(phase))
         for starts in range(MAX_TRIAL_STARTS):
             self.steps.pop(trial_id, None)
             self.trial_ends.pop(trial_id, None)
             start = self.ask_world(control)
-            if self._await_trial(trial_id, control, start):
+            if self._await_trial(trial_id, control, start, prepare):
                 break
             self.counters["trials_started_again"] += 1
             log.warning("trial %d interrupted; starting it again (%d)", trial_id, starts + 1)
@@ -327,9 +340,11 @@ class Caregiver:
         self.modules_recorded = int(s["n_modules"])
         return event
 
-    def _await_trial(self, trial_id: int, control: world_control_t,
-                     start: trial_event_t) -> bool:
-        """Wait for the learner to finish the trial ``start`` began; False: start it again."""
+    def _await_trial(self, trial_id: int, control: world_control_t, start: trial_event_t,
+                     prepare: world_control_t | None = None) -> bool:
+        """Wait for the learner to finish the trial ``start`` began; False: start it again.
+
+        ``prepare`` is sent once the world's END of the trial has come."""
         control_seq = int(start.control_seq)
         restarts = self.learner_restarts()
         last_send = self.node.clock()
@@ -338,6 +353,9 @@ class Caregiver:
         while True:
             if self.node.stop_requested:
                 raise LexlcmError(f"stopped while waiting for trial {trial_id}")
+            if prepare is not None and trial_id in self.trial_ends:
+                self.control.tell(prepare)  # a hint: the world does not answer it
+                prepare = None
             s = self.status
             if s is not None and s["last_trial_id"] >= trial_id:
                 self.note(None)
@@ -587,7 +605,8 @@ class Caregiver:
                 continue
             self.say(f"phase 1 trial {i + 1}/{n1} {name} modules "
                      f"{self.status['n_modules'] if self.status else 0}")
-            self.trial(i, name, 1, i)
+            self.trial(i, name, 1, i, upcoming=(i + 1, schedule1[i + 1])
+                       if i + 1 < n1 and i + 1 not in finished_trials else None)
         for k, name in enumerate(schedule2):
             self.progress = n1 + k
             if k + 1 in finished_labels:
@@ -599,13 +618,16 @@ class Caregiver:
             self.progress = n1 + len(schedule2) + t
             if images is not None and t % exp["evaluate_every"] == 0 and t not in finished_evals:
                 self.say(f"phase 3 evaluating after {t} trials")
-                success = self.evaluate(images, t)["mean"]
+                success = self.evaluate(images.result(), t)["mean"]
             if t == len(schedule3):
                 break
             if n1 + t not in finished_trials:
                 self.say(f"phase 3 trial {t + 1}/{len(schedule3)} {schedule3[t]} success "
                          f"{'-' if success is None else f'{success:.2f}'}")
-                self.trial(n1 + t, schedule3[t], 3, t)
+                following = n1 + t + 1
+                self.trial(n1 + t, schedule3[t], 3, t, upcoming=(following, schedule3[t + 1])
+                           if t + 1 < len(schedule3) and following not in finished_trials
+                           else None)
         self.progress = n1 + len(schedule2) + len(schedule3)
         summary = summarize(read_events(self.events_path), seed=self.config.data["seed"],
                             training_objects=exp["training_objects"], labels=self.words,
@@ -648,9 +670,14 @@ class Caregiver:
             os.replace(tmp, self.events_path)
         return keep
 
-    def test_images(self) -> dict[str, Any]:
-        """The test images (``images``, ``names``, ``labels``) and each one's ``digests``."""
-        from bullet_world.testimages import load_test_images  # numpy only
+    def test_images(self) -> Future:
+        """The test images (``images``, ``names``, ``labels``) and each one's ``digests``,
+        being read by a thread of their own: phase 3 is the first to need them.
+
+        The file is checked at once (it exists and has every array); reading its pixels
+        and their digests takes half a second that the start of the run need not wait.
+        """
+        from bullet_world.testimages import check_test_images, load_test_images
 
         path = self.exp["test_images_file"]
         if not path:
@@ -659,14 +686,24 @@ class Caregiver:
                 from lexlcm.experiment.testimages import generate_for_config
 
                 generate_for_config(self.config.data, path)
-        images = load_test_images(path)
-        images["digests"] = [conv.image_digest(np.ascontiguousarray(img).tobytes())
-                             for img in images["images"]]
+        check_test_images(path)
+
+        def read() -> dict[str, Any]:
+            images = load_test_images(path)
+            images["digests"] = [conv.image_digest(np.ascontiguousarray(img))
+                                 for img in images["images"]]
+            return images
+
+        reader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="test-images")
+        images = reader.submit(read)
+        reader.shutdown(wait=False)
         return images
 
     # ---------------------------------------------------------------- interactive
     def run_interactive(self) -> None:
         """A human conductor on the terminal (the real robot)."""
+        # the frame a label names: the newest one (the scripted run labels PRESENTED ones)
+        self.node.subscribe(CAMERA, camera_frame_t, self._on_frame, queue="latest")
         self.wait_for_peers()
         trial_id = 0 if self.status is None else self.status["last_trial_id"] + 1
         print("lexlcm caregiver: commands: 't NAME' run a trial with object NAME in view; "
