@@ -23,6 +23,7 @@ pipe per frame.
 from __future__ import annotations
 
 import multiprocessing as mp
+import threading
 from multiprocessing import shared_memory
 from typing import Any
 
@@ -158,7 +159,10 @@ class SplitRenderer:
         self._state = np.ndarray((MAX_BODIES, _STATE_WIDTH), np.float64,
                                  buffer=self._state_shm.buf)
         self._pixels = np.ndarray((height // 2, width, 3), np.uint8, buffer=self._pixels_shm.buf)
-        ctx = mp.get_context("spawn")
+        # a fork starts at once with this process's modules loaded (the world waits for
+        # the worker before its first frame); a process with other threads spawns one
+        ctx = mp.get_context("fork" if threading.active_count() == 1
+                             and "fork" in mp.get_all_start_methods() else "spawn")
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(
             target=_worker, name="lexlcm-render", daemon=True,
