@@ -171,7 +171,7 @@ def test_patient_request_resends_the_same_seq_until_answered():
     assert world.seqs == [100, 100, 100, 100]  # one request, sent four times
     assert silences == [1, 2, 3]
     assert requester.stats == {"requests": 1, "attempts": 4, "retries": 3, "failures": 0,
-                               "stale_replies": 0}
+                               "stale_replies": 0, "sent_ahead": 0}
     assert requester.next_seq == 101
 
 

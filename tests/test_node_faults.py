@@ -426,6 +426,34 @@ def test_requester_ignores_replies_to_other_seqs():
     assert requester.stats["stale_replies"] == 1
 
 
+def test_a_request_sent_ahead_gets_its_reply_later_and_a_told_one_none():
+    lc = lcm.LCM("memq://")
+    node = Node("caregiver", lc=lc, heartbeat_period_s=None)
+    requester = Requester(node, ACTION, STEP_RESULT, step_result_t, timeout_s=0.05, retries=0,
+                          start_seq=10)
+    requests: list[int] = []
+
+    def answer(channel, data):
+        request = decode_exact(action_t, data)
+        requests.append(request.seq)
+        if request.action != 2:  # action 2 stands for a hint: never answered
+            lc.publish(STEP_RESULT, step_result(seq=request.seq, reward=request.action).encode())
+
+    lc.subscribe(ACTION, answer)
+    got: list[tuple[int, float]] = []
+    first = action_t()
+    first.action = 1
+    assert requester.send_ahead(first, lambda r: got.append((r.seq, r.reward))) == 10
+    hint = action_t()
+    hint.action = 2
+    requester.tell(hint)
+    assert got == []  # nothing waits: the reply comes in a later spin
+    reply = requester.request(action_t())  # its reply comes after the one sent ahead
+    assert requests == [10, 11, 12]
+    assert got == [(10, 1.0)] and (reply.seq, reply.reward) == (12, 0.0)
+    assert requester.stats["stale_replies"] == 0 and requester.stats["sent_ahead"] == 1
+
+
 def test_requester_gives_up_when_the_node_is_stopped():
     lc = lcm.LCM("memq://")
     node = Node("learner", lc=lc, heartbeat_period_s=None)

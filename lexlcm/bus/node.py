@@ -687,6 +687,10 @@ class HeartbeatMonitor:
         return self.is_alive(name)
 
 
+#: Requests sent ahead (:meth:`Requester.send_ahead`) whose replies are still waited for.
+AHEAD_MEMORY = 1024
+
+
 class Requester:
     """Ask-and-wait over two channels, with retries that repeat the same seq.
 
@@ -726,9 +730,10 @@ class Requester:
         self.reply_seq_field = reply_seq_field
         self.next_seq = utime_now() if start_seq is None else int(start_seq)
         self.stats = {"requests": 0, "attempts": 0, "retries": 0, "failures": 0,
-                      "stale_replies": 0}
+                      "stale_replies": 0, "sent_ahead": 0}
         self._waiting_for: int | None = None
         self._reply: Any = None
+        self._ahead: OrderedDict[int, Callable[[Any], None]] = OrderedDict()
         self.subscription = node.subscribe(reply_channel, reply_type, self._on_reply)
         node.add_counter_source(self._heartbeat_counters)
 
@@ -736,9 +741,12 @@ class Requester:
         return {f"{self.request_channel}:requester_{k}": v for k, v in self.stats.items()}
 
     def _on_reply(self, channel: str, msg: Any) -> None:
-        if self._waiting_for is not None and getattr(msg, self.reply_seq_field) == self._waiting_for:
+        seq = getattr(msg, self.reply_seq_field)
+        if self._waiting_for is not None and seq == self._waiting_for:
             if self._reply is None:
                 self._reply = msg
+        elif seq in self._ahead:
+            self._ahead.pop(seq)(msg)
         else:
             self.stats["stale_replies"] += 1
 
@@ -748,6 +756,21 @@ class Requester:
         setattr(msg, self.seq_field, self.next_seq)
         self.next_seq += 1
         self.node.publish(self.request_channel, msg)
+
+    def send_ahead(self, msg: Any, on_reply: Callable[[Any], None]) -> int:
+        """Publish ``msg`` with a new seq and return it at once; ``on_reply(reply)`` is
+        called when its reply comes, in a later spin. Sent once: a lost request or
+        reply is never answered (the caller asks again, with :meth:`request`, if it
+        must know). The newest :data:`AHEAD_MEMORY` are waited for."""
+        seq = self.next_seq
+        self.next_seq += 1
+        setattr(msg, self.seq_field, seq)
+        self._ahead[seq] = on_reply
+        while len(self._ahead) > AHEAD_MEMORY:
+            self._ahead.popitem(last=False)
+        self.stats["sent_ahead"] += 1
+        self.node.publish(self.request_channel, msg)
+        return seq
 
     def request(self, msg: Any, *, timeout_s: float | None = None,
                 retries: int | None = None) -> Any:

@@ -87,6 +87,8 @@ log = logging.getLogger("lexlcm.caregiver")
 PRESENT_INDEX_BASE = 1_000_000
 #: Names the world process beats under (the PyBullet world, the hardware driver).
 WORLD_NODE_NAMES = ("world", "hardware_driver")
+#: Test images shown to the learner ahead of phase 3 per step result (:meth:`show_ahead`).
+SHOWN_AHEAD_PER_STEP = 2
 #: Times one trial may be started again before the run gives up.
 MAX_TRIAL_STARTS = 20
 
@@ -136,6 +138,9 @@ class Caregiver:
                                                      reply_seq_field="query_id")
         #: digests of the test images the learner has answered about (named by digest after)
         self.images_seen_by_learner: set[str] = set()
+        #: the test images, being read (:meth:`test_images`), and those not yet shown ahead
+        self.images: Future | None = None
+        self.to_show_ahead: list[int] | None = None
         self.monitor = HeartbeatMonitor(self.node, timeout_s=lcm_cfg["peer_timeout_s"])
         self.status: dict[str, Any] | None = None
         self.status_received_at = float("-inf")
@@ -187,6 +192,33 @@ class Caregiver:
         if msg.status == step_result_t.STATUS_OK:
             # keyed by step: a result re-sent for a retry is the same step
             self.steps[int(msg.trial_id)][int(msg.steps_in_trial)] = msg
+            self.show_ahead(SHOWN_AHEAD_PER_STEP)
+
+    def show_ahead(self, n: int) -> None:
+        """Show the learner ``n`` test images it has not seen, in LABEL_QUERYs whose answers
+        are not waited for; called as a step result comes, when the learner has chosen
+        its action and waits for the world's next one.
+
+        The learner keeps what it perceived of each by digest, so the first evaluation
+        names them all in one batch query instead of sending 400 images one by one in
+        lockstep. The answers are not used: an evaluation asks afresh (an image whose
+        answer was lost, or that a restarted learner no longer holds, is sent again then).
+        """
+        if self.images is None or not self.images.done() or self.images.exception():
+            return
+        images = self.images.result()
+        if self.to_show_ahead is None:
+            self.to_show_ahead = [i for i in reversed(range(len(images["digests"])))
+                                  if images["digests"][i] not in self.images_seen_by_learner]
+        for _ in range(min(n, len(self.to_show_ahead))):
+            i = self.to_show_ahead.pop()
+            digest = images["digests"][i]
+            self.queries.send_ahead(conv.query_to_msg(images["images"][i], 0, digest=digest),
+                                    lambda reply, d=digest: self._shown(d, reply))
+
+    def _shown(self, digest: str, reply: label_answer_t) -> None:
+        if not reply.image_unknown:
+            self.images_seen_by_learner.add(digest)
 
     def _on_frame(self, channel: str, msg: camera_frame_t) -> None:
         self.last_frame_seq = int(msg.frame_seq)
@@ -584,6 +616,7 @@ class Caregiver:
         done = read_events(self.events_path) if self.events_path.exists() else []
         exp = self.exp
         images = self.test_images() if exp["phase3_trials"] >= 0 and exp["new_objects"] else None
+        self.images = images
         self.wait_for_peers()
         done = self.reconcile(done)
         schedule1 = phase1_schedule(exp["training_objects"], exp["phase1_blocks"],
