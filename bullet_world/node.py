@@ -127,11 +127,13 @@ class WorldNode:
 
     def _on_control(self, msg: world_control_t) -> Any:
         c = msg.command
-        if c == world_control_t.PREPARE_TRIAL:
-            # A hint, never answered; what START_TRIAL would refuse is refused then.
+        if c in (world_control_t.PREPARE_TRIAL, world_control_t.PREPARE_PRESENT):
+            # A hint, never answered; what START_TRIAL or PRESENT would refuse is refused then.
             if not self.world.trial_active and msg.object_name in self.world.objects \
                     and msg.trial_index >= 0:
-                self.world.prepare_trial(msg.object_name, int(msg.trial_index))
+                prepare = self.world.prepare_trial if c == world_control_t.PREPARE_TRIAL \
+                    else self.world.prepare_present
+                prepare(msg.object_name, int(msg.trial_index))
             return None
         if c in (world_control_t.START_TRIAL, world_control_t.PRESENT):
             if msg.object_name not in self.world.objects:

@@ -366,13 +366,7 @@ class World:
             KeyError: unknown object name.
             ValueError: negative index.
         """
-        prepared, self._prepared = self._prepared, None
-        key = (object_name, trial_index, relative_yaw_deg)
-        if prepared is not None and prepared[0] == key and prepared[2] == self._scene_state():
-            rgb = prepared[1]
-        else:
-            self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
-            rgb = self.render()
+        rgb = self._set_up((_STREAM_TRIAL, object_name, trial_index, relative_yaw_deg))
         self._trial = _Trial(object_name=object_name, index=int(trial_index),
                              max_kicks=int(max_kicks or self.config.max_kicks),
                              max_steps=int(max_steps or self.config.max_steps),
@@ -397,19 +391,7 @@ class World:
             RuntimeError: a trial is running (preparing would end it).
             KeyError, ValueError: as :meth:`start_trial`.
         """
-        if self.trial_active:
-            raise RuntimeError(f"trial {self._trial.index} is running: prepare the next one "
-                               f"after it ends")
-        key = (object_name, trial_index, relative_yaw_deg)
-        if self._prepared is not None and self._prepared[0] == key \
-                and self._prepared[2] == self._scene_state():
-            return
-        self._place(object_name, trial_index, _STREAM_TRIAL, relative_yaw_deg)
-        self._prepared = (key, self.render(), self._scene_state())
-
-    def _scene_state(self) -> tuple[int, int]:
-        """Changes whenever the scene is rebuilt or simulated."""
-        return self._scenes, self._physics_steps
+        self._prepare((_STREAM_TRIAL, object_name, trial_index, relative_yaw_deg))
 
     def present(self, object_name: str, index: int) -> Observation:
         """Place an object in front of the robot for the caregiver to label (no trial).
@@ -417,10 +399,39 @@ class World:
         The pose is drawn like a trial's but from a separate stream, seeded by
         ``(seed, index)``; a running trial is abandoned.
         """
-        self._place(object_name, index, _STREAM_PRESENT, None)
+        rgb = self._set_up((_STREAM_PRESENT, object_name, index, None))
         self._trial = None
-        return Observation(rgb=self.render(), object_name=object_name, index=int(index),
+        return Observation(rgb=rgb, object_name=object_name, index=int(index),
                            kind="present", sim_time_s=self.sim_time_s)
+
+    def prepare_present(self, object_name: str, index: int) -> None:
+        """:meth:`prepare_trial` for the presentation :meth:`present` shows."""
+        self._prepare((_STREAM_PRESENT, object_name, index, None))
+
+    def _prepare(self, key: tuple) -> None:
+        if self.trial_active:
+            raise RuntimeError(f"trial {self._trial.index} is running: prepare what follows "
+                               f"after it ends")
+        if self._prepared is not None and self._prepared[0] == key \
+                and self._prepared[2] == self._scene_state():
+            return
+        stream, object_name, index, relative_yaw_deg = key
+        self._place(object_name, index, stream, relative_yaw_deg)
+        self._prepared = (key, self.render(), self._scene_state())
+
+    def _set_up(self, key: tuple) -> np.ndarray:
+        """The first frame of the scene ``key`` names: the one prepared for it, if nothing
+        happened since, else the scene set up and drawn now."""
+        prepared, self._prepared = self._prepared, None
+        if prepared is not None and prepared[0] == key and prepared[2] == self._scene_state():
+            return prepared[1]
+        stream, object_name, index, relative_yaw_deg = key
+        self._place(object_name, index, stream, relative_yaw_deg)
+        return self.render()
+
+    def _scene_state(self) -> tuple[int, int]:
+        """Changes whenever the scene is rebuilt or simulated."""
+        return self._scenes, self._physics_steps
 
     def step(self, action: int) -> StepOutcome:
         """Perform one action and return its outcome (section 3.2.3, Fig. 10b).

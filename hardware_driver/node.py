@@ -613,8 +613,8 @@ class Driver:
 
     def _on_control(self, command: world_control_t) -> Any:
         kind = command.command
-        if kind == world_control_t.PREPARE_TRIAL:
-            return None  # a hint, never answered: the experimenter places objects at START
+        if kind in (world_control_t.PREPARE_TRIAL, world_control_t.PREPARE_PRESENT):
+            return None  # a hint, never answered: the experimenter places what is named
         if kind in (world_control_t.START_TRIAL, world_control_t.PRESENT) \
                 and self.kicker.estopped:
             return self._refused(command, "the robot's emergency stop is latched: "

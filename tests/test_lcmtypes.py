@@ -136,7 +136,7 @@ def test_label_query_does_not_carry_the_truth():
 CONSTANTS = {
     "action_t": {"KICK": 0, "CIRCLE_CW": 1, "CIRCLE_CCW": 2, "N_ACTIONS": 3},
     "world_control_t": {"START_TRIAL": 1, "END_TRIAL": 2, "PRESENT": 3, "RESET": 4, "SHUTDOWN": 5,
-                        "PREPARE_TRIAL": 8},
+                        "PREPARE_TRIAL": 8, "PREPARE_PRESENT": 9},
     "trial_event_t": {"START": 1, "END": 2, "REASON_NONE": 0, "REASON_KICKS_DONE": 1,
                       "REASON_OBJECT_LOST": 2, "REASON_STEP_LIMIT": 3, "REASON_ABORTED": 4},
     "label_answer_t": {"PATH_NONE": 0, "PATH_BEHAVIOR": 1, "PATH_LABEL": 2},

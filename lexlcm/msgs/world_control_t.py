@@ -11,9 +11,9 @@ class world_control_t(object):
     """
     A command to the world (PyBullet world or hardware driver), on channel WORLD_CONTROL.
     
-    Sent by the experiment runner / caregiver. Every command but PREPARE_TRIAL (a
-    hint) is answered by exactly one TRIAL_EVENT whose control_seq echoes `seq`; a
-    repeated `seq` is answered from memory without acting twice.
+    Sent by the experiment runner / caregiver. Every command but the PREPARE_* hints
+    is answered by exactly one TRIAL_EVENT whose control_seq echoes `seq`; a repeated
+    `seq` is answered from memory without acting twice.
     """
 
     __slots__ = ["utime", "seq", "command", "trial_id", "trial_index", "object_name", "phase", "max_kicks", "max_steps"]
@@ -38,6 +38,8 @@ class world_control_t(object):
     """ The operator's explicit release of a latched emergency stop (never sent by the caregiver); answered by TRIAL_EVENT RESET_DONE, or REFUSED if the firmware keeps it latched. """
     PREPARE_TRIAL = 8
     """ A hint, never answered: the next START_TRIAL will name this object_name and trial_index, so a world with no trial running may set that trial up now and answer the START with the first frame it drew then (the same frame). A world may ignore it; one in a trial does. """
+    PREPARE_PRESENT = 9
+    """ PREPARE_TRIAL for the next PRESENT: a hint, never answered. """
 
     def __init__(self):
         self.utime = 0

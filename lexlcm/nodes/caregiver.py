@@ -330,15 +330,23 @@ class Caregiver:
             self.note(None)
 
     # ---------------------------------------------------------------- phases
+    def hint(self, kind: str, index: int, name: str) -> world_control_t:
+        """The PREPARE_TRIAL (``kind`` "trial", ``index`` its id) or PREPARE_PRESENT
+        (``kind`` "present", ``index`` the label's count from 0) that names what follows."""
+        if kind == "trial":
+            return self.control_msg(world_control_t.PREPARE_TRIAL, trial_id=index,
+                                    trial_index=index, object_name=name)
+        return self.control_msg(world_control_t.PREPARE_PRESENT,
+                                trial_index=PRESENT_INDEX_BASE + index, object_name=name)
+
     def trial(self, trial_id: int, name: str, phase: int, phase_trial: int,
-              upcoming: tuple[int, str] | None = None) -> dict[str, Any]:
+              prepare: world_control_t | None = None) -> dict[str, Any]:
         """One interaction trial: START_TRIAL, then wait for the learner to finish it.
 
         If the trial is interrupted (the learner gives it up, or restarts), it is
-        started again from its beginning with a new command. ``upcoming``, the id and
-        object of the trial that follows, is named to the world in a PREPARE_TRIAL
-        once the world has ended this one, so that it sets that trial up while the
-        learner ends this one.
+        started again from its beginning with a new command. ``prepare`` (a
+        :meth:`hint` of what follows) goes to the world once it has ended this trial,
+        so that it sets the next one up while the learner ends this one.
         """
         # From the event log, not the learner's status: a learner that finished the
         # trial before this caregiver started (it restarted) already counts its module.
@@ -346,9 +354,6 @@ class Caregiver:
         control = self.control_msg(world_control_t.START_TRIAL, trial_id=trial_id,
                                    trial_index=trial_id, object_name=name, phase=str(phase),
                                    max_steps=self.config.data["learner"]["max_steps_per_trial"])
-        prepare = None if upcoming is None else self.control_msg(
-            world_control_t.PREPARE_TRIAL, trial_id=upcoming[0], trial_index=upcoming[0],
-            object_name=upcoming[1], phase=str(phase))
         for starts in range(MAX_TRIAL_STARTS):
             self.steps.pop(trial_id, None)
             self.trial_ends.pop(trial_id, None)
@@ -450,11 +455,15 @@ class Caregiver:
         return int(last.steps_in_trial), int(last.kicks_in_trial), \
             int(last.done_reason) if last.trial_done else trial_event_t.REASON_ABORTED, rewards
 
-    def teach(self, k: int, name: str) -> dict[str, Any]:
-        """Present an object and give its word about the frame the world reports."""
+    def teach(self, k: int, name: str, prepare: world_control_t | None = None
+              ) -> dict[str, Any]:
+        """Present an object and give its word about the frame the world reports
+        (``prepare``, a :meth:`hint` of what follows, goes to the world meanwhile)."""
         control = self.control_msg(world_control_t.PRESENT, trial_index=PRESENT_INDEX_BASE + k,
                                    object_name=name, phase="labels")
         shown = self.ask_world(control)
+        if prepare is not None:
+            self.control.tell(prepare)  # a hint: the world does not answer it
         self.label_seq += 1
         seq = self.label_seq
         given_before = self.status["labels_given"] if self.status else None
@@ -632,20 +641,24 @@ class Caregiver:
         finished_evals = {e["trial"] for e in done if e["event"] == "evaluation"}
         self.label_seq = len(finished_labels)
         n1 = len(schedule1)
+        # what follows each trial and presentation, named to the world as it ends
+        plan = [*(("trial", i, name) for i, name in enumerate(schedule1)),
+                *(("present", k, name) for k, name in enumerate(schedule2)),
+                *(("trial", n1 + t, name) for t, name in enumerate(schedule3))]
+        hints = {item[:2]: self.hint(*following) for item, following in zip(plan, plan[1:])}
         for i, name in enumerate(schedule1):
             self.progress = i
             if i in finished_trials:
                 continue
             self.say(f"phase 1 trial {i + 1}/{n1} {name} modules "
                      f"{self.status['n_modules'] if self.status else 0}")
-            self.trial(i, name, 1, i, upcoming=(i + 1, schedule1[i + 1])
-                       if i + 1 < n1 and i + 1 not in finished_trials else None)
+            self.trial(i, name, 1, i, prepare=hints.get(("trial", i)))
         for k, name in enumerate(schedule2):
             self.progress = n1 + k
             if k + 1 in finished_labels:
                 continue
             self.say(f"phase 2 label {k + 1}/{len(schedule2)} {self.words[name]!r}")
-            self.teach(k, name)
+            self.teach(k, name, prepare=hints.get(("present", k)))
         success = None
         for t in range(len(schedule3) + 1):
             self.progress = n1 + len(schedule2) + t
@@ -657,10 +670,7 @@ class Caregiver:
             if n1 + t not in finished_trials:
                 self.say(f"phase 3 trial {t + 1}/{len(schedule3)} {schedule3[t]} success "
                          f"{'-' if success is None else f'{success:.2f}'}")
-                following = n1 + t + 1
-                self.trial(n1 + t, schedule3[t], 3, t, upcoming=(following, schedule3[t + 1])
-                           if t + 1 < len(schedule3) and following not in finished_trials
-                           else None)
+                self.trial(n1 + t, schedule3[t], 3, t, prepare=hints.get(("trial", n1 + t)))
         self.progress = n1 + len(schedule2) + len(schedule3)
         summary = summarize(read_events(self.events_path), seed=self.config.data["seed"],
                             training_objects=exp["training_objects"], labels=self.words,

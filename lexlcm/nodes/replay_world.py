@@ -145,8 +145,8 @@ class LogWorld:
         self.actions = Replier(node, ACTION, action_t, STEP_RESULT, self._on_action)
 
     def _on_control(self, msg: world_control_t) -> Any:
-        if msg.command == world_control_t.PREPARE_TRIAL:
-            return None  # a hint, never answered: a recorded trial needs no setting up
+        if msg.command in (world_control_t.PREPARE_TRIAL, world_control_t.PREPARE_PRESENT):
+            return None  # a hint, never answered: a recording needs no setting up
         if msg.command == world_control_t.START_TRIAL and msg.trial_id in self.trials:
             self.current = self.trials[msg.trial_id]
             self.next_step = 0

@@ -110,7 +110,30 @@ def test_the_world_node_does_not_answer_a_prepare_and_starts_the_prepared_trial(
         assert np.array_equal(conv.image_from_msg(frames[0]), rgb)
         # during the trial, a PREPARE is ignored: the trial goes on
         send(world_control_t.PREPARE_TRIAL, 4, 4, "ball")
+        send(world_control_t.PREPARE_PRESENT, 5, 5, "ball")
         assert world.world.trial_active and world.world.frames_rendered == 1
+        assert [e.event for e in events] == [trial_event_t.START]
     finally:
         world.close()
         node.close()
+
+
+def presented(prepare: str | None) -> tuple[bytes, bytes, int]:
+    """Present the ball (prepared as ``prepare`` says), then start the car's trial 3:
+    both first frames and the frames drawn in all."""
+    with World(seed=7) as world:
+        world.present("box", 0)
+        if prepare == "present":
+            world.prepare_present("ball", 5)
+        elif prepare == "other":
+            world.prepare_present("ball", 6)
+        shown = world.present("ball", 5).rgb
+        started = world.start_trial("car", 3).rgb
+        return shown.tobytes(), started.tobytes(), world.frames_rendered
+
+
+def test_a_prepared_presentation_is_the_one_a_plain_present_shows():
+    plain = presented(None)
+    assert presented("present") == plain
+    other = presented("other")
+    assert other[:2] == plain[:2] and other[2] == plain[2] + 1
