@@ -22,7 +22,10 @@ pipe per frame.
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
+import signal
+import sys
 import threading
 from multiprocessing import shared_memory
 from typing import Any
@@ -101,9 +104,23 @@ def _apply_state(state: np.ndarray, client: int) -> None:
             p.resetJointState(body, j, float(state[i, 7 + j]), physicsClientId=client)
 
 
+#: prctl option: the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
 def _worker(conn, config_values: dict[str, Any], objects: ObjectSet, state_name: str,
-            pixels_name: str, width: int, height: int) -> None:
-    """The worker's loop: ``scene`` commands rebuild, ``frame`` commands draw the bottom half."""
+            pixels_name: str, width: int, height: int, world_end=None) -> None:
+    """The worker's loop: ``scene`` commands rebuild, ``frame`` commands draw the bottom half.
+
+    It ends when the world closes its end of the pipe, or dies: a forked worker first
+    closes the copy of the world's end it was born with (``world_end``), which would
+    keep the pipe open after the world is gone, and the kernel ends it when the world
+    dies (Linux).
+    """
+    if world_end is not None:
+        world_end.close()
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
     config = WorldConfig.from_dict(config_values)
     client = p.connect(p.DIRECT)
     state_shm = shared_memory.SharedMemory(name=state_name)
@@ -161,13 +178,13 @@ class SplitRenderer:
         self._pixels = np.ndarray((height // 2, width, 3), np.uint8, buffer=self._pixels_shm.buf)
         # a fork starts at once with this process's modules loaded (the world waits for
         # the worker before its first frame); a process with other threads spawns one
-        ctx = mp.get_context("fork" if threading.active_count() == 1
-                             and "fork" in mp.get_all_start_methods() else "spawn")
+        fork = threading.active_count() == 1 and "fork" in mp.get_all_start_methods()
+        ctx = mp.get_context("fork" if fork else "spawn")
         self._conn, child = ctx.Pipe()
         self._process = ctx.Process(
             target=_worker, name="lexlcm-render", daemon=True,
             args=(child, config.to_dict(), objects, self._state_shm.name, self._pixels_shm.name,
-                  width, height))
+                  width, height, self._conn if fork else None))
         self._process.start()
         child.close()
         self._rebuilding = False

@@ -103,3 +103,44 @@ def test_a_world_kept_on_one_cpu_draws_frames_whole(tmp_path):
             assert world._split is not None
         finally:
             world.close()
+
+
+@pytest.mark.parametrize("start", ["fork", "spawn"])
+def test_the_render_worker_ends_when_its_world_is_killed(start):
+    """A world killed with SIGKILL leaves no worker behind, forked or spawned (a forked
+    one was born holding the world's end of their pipe, which then never closed)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if len(os.sched_getaffinity(0)) < 2:
+        pytest.fail("this test needs two CPUs (the world splits frames only with two)")
+    # a second thread makes the world spawn its worker instead of forking it
+    code = ("import threading, time, sys; "
+            + ("threading.Thread(target=time.sleep, args=(60,), daemon=True).start(); "
+               if start == "spawn" else "")
+            + "from bullet_world.world import World; w = World({'split_render': True}); "
+              "w.start_trial('ball', 0); print(w._split._process.pid, flush=True); "
+              "time.sleep(60)")
+    world = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        worker = int(world.stdout.readline())
+        os.kill(world.pid, signal.SIGKILL)
+        world.wait(10)
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and _alive(worker):
+            time.sleep(0.05)
+        assert not _alive(worker)
+    finally:
+        world.kill()
+
+
+def _alive(pid: int) -> bool:
+    """A process that runs (not gone, not a zombie awaiting its reaper)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
