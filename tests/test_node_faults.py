@@ -454,6 +454,30 @@ def test_a_request_sent_ahead_gets_its_reply_later_and_a_told_one_none():
     assert requester.stats["stale_replies"] == 0 and requester.stats["sent_ahead"] == 1
 
 
+def test_a_request_sent_ahead_while_another_is_asked_again_gets_a_seq_of_its_own():
+    from lexlcm.bus.faults import PatientRequester
+
+    lc = lcm.LCM("memq://")
+    node = Node("caregiver", lc=lc, heartbeat_period_s=None)
+    requester = PatientRequester(node, ACTION, STEP_RESULT, step_result_t, timeout_s=0.05,
+                                 retries=0, start_seq=10)
+    seqs: list[int] = []
+
+    def answer(channel, data):
+        request = decode_exact(action_t, data)
+        seqs.append(request.seq)
+        if request.seq == 10 and seqs.count(10) == 2:  # asked again: send one ahead meanwhile
+            requester.send_ahead(action_t(), lambda reply: None)
+        lc.publish(STEP_RESULT, step_result(seq=request.seq).encode())
+
+    lc.subscribe(ACTION, answer)
+    first = action_t()
+    requester.request(first)  # seq 10
+    requester.request_patiently(first, resend=True)  # 10 again; 11 goes ahead meanwhile
+    requester.request(action_t())
+    assert seqs == [10, 10, 11, 12]
+
+
 def test_requester_gives_up_when_the_node_is_stopped():
     lc = lcm.LCM("memq://")
     node = Node("learner", lc=lc, heartbeat_period_s=None)

@@ -286,11 +286,8 @@ class PatientRequester(Requester):
         seq = getattr(msg, self.seq_field) if resend else None
         silent = 0
         while True:
-            saved_next = self.next_seq
-            if seq is not None:
-                self.next_seq = seq
             try:
-                return self.request(msg, retries=0)
+                return self.request(msg, retries=0, seq=seq)
             except NodeStopped:
                 raise
             except TransportError as e:
@@ -299,7 +296,6 @@ class PatientRequester(Requester):
                 self.stats["failures"] -= 1
             finally:
                 if seq is not None:
-                    self.next_seq = max(saved_next, seq + 1)
                     # A repeated send of one request, not a new request.
                     self.stats["requests"] -= 1
                     self.stats["retries"] += 1

@@ -773,8 +773,8 @@ class Requester:
         return seq
 
     def request(self, msg: Any, *, timeout_s: float | None = None,
-                retries: int | None = None) -> Any:
-        """Send ``msg`` with a new seq and return the matching reply.
+                retries: int | None = None, seq: int | None = None) -> Any:
+        """Send ``msg`` with a new seq (or ``seq``, to ask again) and return the matching reply.
 
         Raises:
             TransportError: no reply after all attempts (names both channels and the seq).
@@ -782,8 +782,10 @@ class Requester:
         """
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
         retries = self.retries if retries is None else retries
-        seq = self.next_seq
-        self.next_seq += 1
+        if seq is None:
+            seq = self.next_seq
+        # seqs only grow, whatever is sent while this one waits (tell, send_ahead)
+        self.next_seq = max(self.next_seq, seq + 1)
         setattr(msg, self.seq_field, seq)
         self.stats["requests"] += 1
         self._waiting_for, self._reply = seq, None
