@@ -461,7 +461,7 @@ def _split(tree: Any, packed: dict[str, list], path: str) -> Any:
 
     Each array becomes ``{"__slice__": [key, offset, shape]}``: a stretch of the one
     flat array that holds every array of its dtype, so a checkpoint's arrays file has
-    a few entries, not one per array (a zip member each is most of a save's time).
+    a few entries, not one per array (a zip member each would be most of a save's time).
     """
     if isinstance(tree, np.ndarray):
         if tree.dtype == object:
