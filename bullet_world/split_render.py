@@ -22,10 +22,8 @@ pipe per frame.
 
 from __future__ import annotations
 
-import ctypes
 import multiprocessing as mp
 import signal
-import sys
 import threading
 from multiprocessing import shared_memory
 from typing import Any
@@ -36,6 +34,7 @@ import pybullet as p
 from bullet_world.bodies import build_floor, build_object, build_robot
 from bullet_world.config import WorldConfig
 from bullet_world.object_set import ObjectSet
+from lexlcm.bus.node import die_with_parent
 
 __all__ = ["SplitRenderer", "half_projection", "render_halves", "render_rows",
            "scene_state"]
@@ -104,10 +103,6 @@ def _apply_state(state: np.ndarray, client: int) -> None:
             p.resetJointState(body, j, float(state[i, 7 + j]), physicsClientId=client)
 
 
-#: prctl option: the signal a process gets when its parent dies.
-_PR_SET_PDEATHSIG = 1
-
-
 def _worker(conn, config_values: dict[str, Any], objects: ObjectSet, state_name: str,
             pixels_name: str, width: int, height: int, world_end=None) -> None:
     """The worker's loop: ``scene`` commands rebuild, ``frame`` commands draw the bottom half.
@@ -119,8 +114,7 @@ def _worker(conn, config_values: dict[str, Any], objects: ObjectSet, state_name:
     """
     if world_end is not None:
         world_end.close()
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL))
+    die_with_parent(signal.SIGKILL)
     config = WorldConfig.from_dict(config_values)
     client = p.connect(p.DIRECT)
     state_shm = shared_memory.SharedMemory(name=state_name)

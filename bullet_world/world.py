@@ -412,12 +412,8 @@ class World:
         if self.trial_active:
             raise RuntimeError(f"trial {self._trial.index} is running: prepare what follows "
                                f"after it ends")
-        if self._prepared is not None and self._prepared[0] == key \
-                and self._prepared[2] == self._scene_state():
-            return
-        stream, object_name, index, relative_yaw_deg = key
-        self._place(object_name, index, stream, relative_yaw_deg)
-        self._prepared = (key, self.render(), self._scene_state())
+        rgb = self._set_up(key)  # what is prepared already is kept as it is
+        self._prepared = (key, rgb, self._scene_state())
 
     def _set_up(self, key: tuple) -> np.ndarray:
         """The first frame of the scene ``key`` names: the one prepared for it, if nothing

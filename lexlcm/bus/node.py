@@ -44,6 +44,7 @@ import logging
 import os
 import re
 import signal
+import sys
 import threading
 import time
 from collections import OrderedDict
@@ -687,6 +688,19 @@ class HeartbeatMonitor:
         return self.is_alive(name)
 
 
+#: prctl option: the signal a process gets when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+
+def die_with_parent(signum: int) -> None:
+    """Have the kernel send this process ``signum`` when its parent dies (Linux; elsewhere
+    nothing): for a child that must not outlive the process that started it."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signum))
+
+
 #: Requests sent ahead (:meth:`Requester.send_ahead`) whose replies are still waited for.
 AHEAD_MEMORY = 1024
 
@@ -923,5 +937,5 @@ __all__ = [
     "LABEL_ANSWER", "LABEL_BATCH_QUERY", "LABEL_BATCH_ANSWER", "LEARNER_STATUS", "HEARTBEAT",
     "CHANNEL_TYPES", "COUNTER_NAMES",
     "ChannelCounters", "HeartbeatMonitor", "Node", "NodeStopped", "PeerInfo", "Replier",
-    "Requester", "Subscription", "utime_now",
+    "Requester", "Subscription", "die_with_parent", "utime_now",
 ]

@@ -42,7 +42,6 @@ protocol (``docs/protocol.md``): :data:`PRESETS`.
 from __future__ import annotations
 
 import copy
-import ctypes
 import fcntl
 import json
 import logging
@@ -61,6 +60,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from lexlcm.bus.node import die_with_parent
 from lexlcm.config.loader import Config, apply_override, load_config, load_config_text
 from lexlcm.errors import ConfigError, LexlcmError
 from lexlcm.experiment.run import (
@@ -366,15 +366,6 @@ def _empty(directory: Path) -> None:
 
 
 # ------------------------------------------------------------------ executors
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent() -> None:
-    """In a run's child process before exec: SIGTERM when the sweep dies (Linux)."""
-    if sys.platform.startswith("linux"):
-        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
-
-
 #: First multicast port of the pool's slots (slot k: SLOT_PORT + k), off LCM's 7667 and
 #: the tests' ports.
 SLOT_PORT = 7670
@@ -484,7 +475,7 @@ class LocalPool:
         cpus = slot_cpus(slot, self.capacity, self.cpus)
 
         def before_exec() -> None:
-            _die_with_parent()
+            die_with_parent(signal.SIGTERM)  # the run ends when the sweep dies
             os.sched_setaffinity(0, cpus)
 
         env = dict(os.environ)

@@ -242,12 +242,17 @@ class Caregiver:
             if problem is not None:
                 log.warning("%s", problem)
 
-    def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str) -> None:
+    def wait_for(self, condition: Callable[[], bool], timeout_s: float, what: str, *,
+                 required: bool = True) -> None:
+        """Spin until ``condition()``; after ``timeout_s`` a TransportError, or with
+        ``required=False`` a return as if it held."""
         deadline = self.node.clock() + timeout_s
         while not condition():
             if self.node.stop_requested:
                 raise LexlcmError(f"stopped while waiting for {what}")
             if self.node.clock() > deadline:
+                if not required:
+                    return
                 raise TransportError(f"caregiver: timed out after {timeout_s:g} s waiting for "
                                      f"{what}")
             self.node.spin_once(0.02)
@@ -315,10 +320,8 @@ class Caregiver:
         self.say("waiting for the world")
         # a RESET sent before the world listens waits out a request timeout: its first
         # heartbeat says it does (waited for as long as that timeout, no longer)
-        deadline = self.node.clock() + self.request_timeout_s
-        while not self.peer_alive(WORLD_NODE_NAMES) and self.node.clock() < deadline \
-                and not self.node.stop_requested:
-            self.node.spin_once(0.02)
+        self.wait_for(lambda: self.peer_alive(WORLD_NODE_NAMES), self.request_timeout_s,
+                      "the world's heartbeat", required=False)
         self.command(world_control_t.RESET)
 
     def wait_for_world(self) -> None:
