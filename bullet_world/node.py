@@ -212,8 +212,9 @@ class WorldNode:
         if not 0 <= msg.action < action_t.N_ACTIONS:
             result.status = step_result_t.STATUS_BAD_ACTION
             return result
-        out = self.world.step(int(msg.action))
-        frame = self._frame(out.rgb, self.trial_id)
+        # PROTOCOL.md: no frame follows an action that lost the object
+        out = self.world.step(int(msg.action), frame_when_lost=False)
+        frame = None if out.rgb is None else self._frame(out.rgb, self.trial_id)
         result.status = step_result_t.STATUS_OK
         result.reward = float(out.reward)
         result.displacement_m = float(out.displacement_m)
@@ -222,9 +223,10 @@ class WorldNode:
         result.steps_in_trial = int(out.steps)
         result.trial_done = bool(out.trial_done)
         result.done_reason = REASONS[out.reason]
-        result.frame_seq = frame.frame_seq
+        result.frame_seq = -1 if frame is None else frame.frame_seq
         self.trial_kicks, self.trial_steps = int(out.kicks), int(out.steps)
-        replies = [(CAMERA, frame), (STEP_RESULT, result)]
+        replies = [(STEP_RESULT, result)] if frame is None \
+            else [(CAMERA, frame), (STEP_RESULT, result)]
         if out.trial_done:
             self.node.state = "idle"
             replies.append((TRIAL_EVENT, self._end(REASONS[out.reason], out.kicks, out.steps)))

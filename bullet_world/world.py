@@ -97,7 +97,8 @@ class StepOutcome:
         trial_done: the trial is over (no more steps).
         reason: why it ended (``kicks``, ``off_carpet``, ``out_of_view``,
             ``step_limit``), ``None`` while it goes on.
-        rgb: the camera frame after the action.
+        rgb: the camera frame after the action; ``None`` when the object was lost and
+            the step was asked for no frame then (``frame_when_lost=False``).
         sim_time_s: simulated time since the world was made.
     """
 
@@ -429,12 +430,15 @@ class World:
         """Changes whenever the scene is rebuilt or simulated."""
         return self._scenes, self._physics_steps
 
-    def step(self, action: int) -> StepOutcome:
+    def step(self, action: int, *, frame_when_lost: bool = True) -> StepOutcome:
         """Perform one action and return its outcome (section 3.2.3, Fig. 10b).
 
         Args:
             action: 0 kick forward, 1 move clockwise around the object,
                 2 move anticlockwise around it.
+            frame_when_lost: draw the frame after the action also when the object was
+                lost (False: ``rgb`` is then ``None``; a learner has no use for it, and
+                the frame costs as much as the physics of a kick).
 
         Raises:
             RuntimeError: no trial is running (not started, or already done).
@@ -473,7 +477,9 @@ class World:
         return StepOutcome(action=action, reward=self.config.reward_scale * displacement,
                            displacement_m=displacement, object_lost=lost is not None,
                            kicks=trial.kicks, steps=trial.steps, trial_done=trial.done,
-                           reason=trial.reason, rgb=self.render(), sim_time_s=self.sim_time_s)
+                           reason=trial.reason,
+                           rgb=self.render() if lost is None or frame_when_lost else None,
+                           sim_time_s=self.sim_time_s)
 
     def render(self) -> np.ndarray:
         """The robot camera's current frame, ``uint8`` of shape ``(height, width, 3)``."""

@@ -51,6 +51,8 @@ def _add_run(p: argparse.ArgumentParser) -> None:
     p.add_argument("--record-all", action="store_true",
                    help="record the run with every message, the evaluation images included")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--no-plots", action="store_true",
+                   help="draw no figures (lexlcm plot OUT draws them later)")
 
 
 def _add_sweep(p: argparse.ArgumentParser) -> None:
@@ -82,6 +84,9 @@ def _add_sweep(p: argparse.ArgumentParser) -> None:
     p.add_argument("--restart-dead", action="store_true",
                    help="restart a child process of a run that dies instead of failing the run")
     p.add_argument("--record", action="store_true", help="record every run as an LCM log")
+    p.add_argument("--plots", action="store_true",
+                   help="draw each run's figures (Figs. 11-13) in its directory; without it "
+                        "a run writes only data, and lexlcm plot DIR draws them later")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

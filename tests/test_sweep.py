@@ -107,6 +107,8 @@ def test_a_killed_sweep_resumes_without_running_a_finished_run_again(resumed):
     group = json.loads((out / "short/shipped/sweep.json").read_text())
     assert group["success"]["seeds"] == [0, 1]
     assert (out / "short/shipped/sweep_success.png").read_bytes()[:4] == b"\x89PNG"
+    # without --plots a sweep's runs write data and no figures
+    assert not list(out.glob("short/shipped/seed*/fig*.png"))
     # off a terminal, the sweep's final progress line
     assert "sweep: 2/2 runs done, 0 running, elapsed" in resumed.second.stderr
 
@@ -135,7 +137,7 @@ def test_a_sweep_on_a_local_ray_cluster_gives_the_local_summaries(resumed, tmp_p
     """A real Ray cluster of this host's cores (two here), started by the sweep; every run a
     task whose files come back to the driver."""
     out = tmp_path / "ray"
-    proc = subprocess.run(sweep_argv(resumed.config, out, "--executor", "ray"),
+    proc = subprocess.run(sweep_argv(resumed.config, out, "--executor", "ray", "--plots"),
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert summaries(out) == summaries(resumed.out)
@@ -160,6 +162,7 @@ def test_run_seeds_is_a_sweep_of_one_config_into_seed_directories(resumed, tmp_p
     listing = json.loads((out / "sweep.json").read_text())
     assert listing["seeds"] == [1] and listing["success"]["seeds"] == [1]
     assert (out / "sweep_success.png").exists()
+    assert (out / "seed1/fig13_success.png").exists()  # lexlcm run draws each run's figures
 
 
 @pytest.mark.udpm

@@ -255,11 +255,13 @@ def _import_idly(module: str) -> None:
 
 
 def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
-             progress: bool, resume: bool = False, record_all: bool = False) -> dict[str, Any]:
+             progress: bool, resume: bool = False, record_all: bool = False,
+             plots: bool = True) -> dict[str, Any]:
     """Run the experiment once; return its summary (also in ``out/summary.json``).
 
     ``record`` writes ``run.lcmlog`` without the pixel-carrying label queries,
-    ``record_all`` with every message.
+    ``record_all`` with every message. ``plots=False`` draws no figures (matplotlib is
+    not even loaded); ``lexlcm plot OUT`` draws them from the event log at any time.
     """
     t0 = time.monotonic()
     if resume:
@@ -310,7 +312,8 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         # matplotlib takes half a second to load: it loads while this process waits
         plotting = threading.Thread(target=_import_idly, args=("lexlcm.experiment.plots",),
                                     daemon=True)
-        plotting.start()
+        if plots:
+            plotting.start()
         caregiver = children[-1]
         drawing = None
         while True:
@@ -319,12 +322,13 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             # own must read as finished, not as a child that died with status 0.
             codes = {child.name: child.proc.poll() for child in children}
             if codes[caregiver.name] == 0:
-                # the plots need only the event log: drawn while the others stop
                 monitor.close()
-                plotting.join()
-                from lexlcm.experiment.plots import Drawing
+                if plots:
+                    # the plots need only the event log: drawn while the others stop
+                    plotting.join()
+                    from lexlcm.experiment.plots import Drawing
 
-                drawing = Drawing(out)
+                    drawing = Drawing(out)
                 break
             for child in children:
                 code = codes[child.name]
@@ -359,7 +363,8 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         summary["restarts"] = {c.name: c.restarts for c in children}
         summary_path.write_text(json.dumps(summary, indent=2) + "\n")
     finally:
-        drawing.join()
+        if drawing is not None:
+            drawing.join()
     return summary
 
 
@@ -475,7 +480,8 @@ def main(args) -> int:
             print(f"lexlcm run: warning: {note}", file=sys.stderr)
     config = load_from_args(args)
     kwargs = dict(restart_dead=bool(args.restart_dead or config.data["run"]["restart_dead"]),
-                  record=bool(args.record), progress=not args.quiet)
+                  record=bool(args.record), progress=not args.quiet,
+                  plots=not getattr(args, "no_plots", False))
     if getattr(args, "record_all", False):
         if args.seeds:
             raise ConfigError("--record-all records one run; with --seeds use --record",

@@ -174,8 +174,16 @@ class PlannedRun:
 
 @dataclass(frozen=True)
 class RunOptions:
+    """What every run of a sweep is started with (``lexlcm run``'s options).
+
+    ``plots``: each run draws its figures. Off in ``lexlcm sweep`` unless ``--plots``:
+    its runs write the data that ``lexlcm report`` reads and ``lexlcm plot DIR`` draws.
+    On in ``lexlcm run --seeds`` unless ``--no-plots``.
+    """
+
     restart_dead: bool = False
     record: bool = False
+    plots: bool = False
 
 
 # ------------------------------------------------------------------ planning
@@ -470,6 +478,8 @@ class LocalPool:
             argv.append("--record")
         if self.options.restart_dead:
             argv.append("--restart-dead")
+        if not self.options.plots:
+            argv.append("--no-plots")
         log_path = directory / "run.log"
         slot = min(set(range(self.capacity)) - set(self.slots.values()))
         cpus = slot_cpus(slot, self.capacity, self.cpus)
@@ -547,14 +557,14 @@ class LocalPool:
 
 
 def run_on_worker(config_yaml: str, inputs: dict[str, bytes], restart_dead: bool,
-                  record: bool) -> dict[str, Any]:
+                  record: bool, plots: bool = False) -> dict[str, Any]:
     """A Ray task: one run in a temporary directory of the worker; its files back.
 
     Args:
         config_yaml: the run's resolved config.
         inputs: files the config names, by config key (``world.objects``,
             ``experiment.test_images_file``): their bytes.
-        restart_dead, record: as ``lexlcm run``'s options.
+        restart_dead, record, plots: as ``lexlcm run``'s options.
 
     Returns:
         ``{"host", "error" (None or one line), "files": {relative path: bytes}}``.
@@ -571,7 +581,8 @@ def run_on_worker(config_yaml: str, inputs: dict[str, bytes], restart_dead: bool
         out = Path(tmp) / "run"
         error = None
         try:
-            run_once(config, out, restart_dead=restart_dead, record=record, progress=False)
+            run_once(config, out, restart_dead=restart_dead, record=record, progress=False,
+                     plots=plots)
         except LexlcmError as e:
             error = str(e)
         skipped = set(NOT_SENT_BACK) | (set() if record else {RECORDED_LOG})
@@ -644,7 +655,7 @@ class RayPool:
                 inputs[key] = Path(given).read_bytes()
                 apply_override(config, key, None, source="sweep")
         ref = self.task.remote(config.to_yaml(), inputs, self.options.restart_dead,
-                               self.options.record)
+                               self.options.record, self.options.plots)
         self.active[ref] = (run, directory)
 
     @property
@@ -894,8 +905,11 @@ def execute(runs: list[PlannedRun], out: Path, pool_factory, *, progress: bool =
 
 
 def run_seeds(config: Config, name: str, seeds: list[int], out: Path, *,
-              restart_dead: bool, record: bool, progress: bool) -> dict[str, Any]:
-    """``lexlcm run --seeds``: the seeds one after another into ``out/seed<N>``."""
+              restart_dead: bool, record: bool, progress: bool,
+              plots: bool = True) -> dict[str, Any]:
+    """``lexlcm run --seeds``: the seeds one after another into ``out/seed<N>``, each
+    with its figures, and the spread of the success curves in ``out`` (``plots=False``:
+    no figures)."""
     runs = []
     objects = own_objects(config)
     for seed in seeds:
@@ -904,12 +918,13 @@ def run_seeds(config: Config, name: str, seeds: list[int], out: Path, *,
         apply_override(run_config, "seed", seed, source="--seeds")
         apply_override(run_config, "lcm.prefix", "", source="--seeds")
         runs.append(PlannedRun(name, objects, seed, run_config, f"seed{seed}"))
-    options = RunOptions(restart_dead=restart_dead, record=record)
+    options = RunOptions(restart_dead=restart_dead, record=record, plots=plots)
     execute(runs, out, lambda fd: LocalPool(1, options, fd), progress=progress,
             report_each=lambda run, text: print(text, flush=True))
-    from lexlcm.experiment.plots import plot_results
+    if plots:
+        from lexlcm.experiment.plots import plot_results
 
-    plot_results(out)
+        plot_results(out)
     return json.loads((out / "sweep.json").read_text())
 
 
@@ -958,7 +973,8 @@ def main(args) -> int:
     out = Path(args.out or f"results/{args.preset or 'sweep'}")
     runs = plan(args.configs or [None], args.overrides, blocks)
     produce_generated(runs, out, say=lambda text: print(text, file=sys.stderr, flush=True))
-    options = RunOptions(restart_dead=args.restart_dead, record=args.record)
+    options = RunOptions(restart_dead=args.restart_dead, record=args.record,
+                         plots=bool(getattr(args, "plots", False)))
     if args.executor == "ray":
         def factory(lock_fd):
             return RayPool(args.address, jobs, options)

@@ -107,7 +107,8 @@ class step_result_t(object):
 
         self.frame_seq = 0
         """
-        frame_seq of the CAMERA frame taken after the action (published before this message).
+        frame_seq of the CAMERA frame taken after the action (published before this message),
+        or -1 when object_lost and the world drew no frame (the simulated world).
         LCM Type: int64_t
         """
 

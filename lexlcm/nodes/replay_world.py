@@ -74,7 +74,8 @@ class RecordedTrial:
 
     start: trial_event_t
     first_frame: camera_frame_t
-    steps: list[tuple[camera_frame_t, step_result_t]] = field(default_factory=list)
+    #: each step's after-action frame (None: the step lost the object and named none)
+    steps: list[tuple[camera_frame_t | None, step_result_t]] = field(default_factory=list)
     #: the module the recorded learner reported for the trial (LEARNER_STATUS)
     module: int | None = None
     n_modules: int | None = None
@@ -121,7 +122,8 @@ def read_recorded_trials(log: str | Path, prefix: str = "") -> list[RecordedTria
             if trial.module is None and msg.trials_done > 0:
                 trial.module, trial.n_modules = int(msg.selected_module), int(msg.n_modules)
     for trial_id in order:
-        trials[trial_id].steps = [(frames[int(s.frame_seq)], s) for s in steps[trial_id]]
+        # a step that lost the object may name no frame (frame_seq -1)
+        trials[trial_id].steps = [(frames.get(int(s.frame_seq)), s) for s in steps[trial_id]]
     return [trials[t] for t in order]
 
 
@@ -173,6 +175,8 @@ class LogWorld:
         self.next_step += 1
         if recorded.action != msg.action:
             self.divergences += 1
+        if frame is None:
+            return copy.copy(recorded)
         return [(CAMERA, copy.copy(frame)), (STEP_RESULT, copy.copy(recorded))]
 
 

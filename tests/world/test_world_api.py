@@ -99,6 +99,25 @@ def test_a_rolled_ball_is_lost_and_ends_the_trial(world):
         world.step(ACTION_KICK)
 
 
+def test_a_step_asked_for_no_frame_when_lost_draws_none_and_changes_nothing_else():
+    def roll(frame_when_lost: bool):
+        with World(seed=7) as w:
+            w.start_trial("box", 0, relative_yaw_deg=90)
+            kept = w.step(ACTION_KICK, frame_when_lost=frame_when_lost)  # the box stays
+            w.start_trial("ball", 0)
+            frames = w.frames_rendered
+            lost = w.step(ACTION_KICK, frame_when_lost=frame_when_lost)
+            return kept, lost, w.frames_rendered - frames, w.ground_truth().object_position
+
+    kept, lost, drawn, position = roll(False)
+    kept_plain, lost_plain, drawn_plain, position_plain = roll(True)
+    assert not kept.object_lost and np.array_equal(kept.rgb, kept_plain.rgb)
+    assert lost.object_lost and lost.rgb is None and drawn == 0
+    assert lost_plain.rgb is not None and drawn_plain == 1
+    assert (lost.reward, lost.reason, lost.sim_time_s, position) == \
+        (lost_plain.reward, lost_plain.reason, lost_plain.sim_time_s, position_plain)
+
+
 def test_trial_ends_after_max_kicks():
     with World({"max_kicks": 2}, seed=1) as w:
         w.start_trial("box", 0, relative_yaw_deg=90)
