@@ -83,16 +83,15 @@ def yaw_of(q) -> float:
 # --------------------------------------------------------------------------- floor
 
 def build_floor(config: WorldConfig, *, client: int) -> int:
-    """An infinite collision plane with a large green visual floor; returns the body id.
+    """The floor: an infinite collision plane; returns the body id.
 
-    The whole floor is the carpet's green, so that whatever the camera sees
-    around the object is background; the 3 m carpet is a rule of the world
-    (an object beyond it is lost), not something drawn.
-
-    The visual is one upward-facing quad (two triangles): the CPU renderer
-    rasterises every triangle over its bounding box on the screen, and the
-    floor fills the whole frame, so a box's bottom and side faces would be
-    drawn, and hidden, at every frame for nothing.
+    The renderer does not draw it: the camera composes the floor into every frame, in
+    the carpet's colour, over the square of side ``floor_size_m``
+    (:func:`bullet_world.camera.compose_floor`), so that whatever the camera sees
+    around the object is background; the 3 m carpet is a rule of the world (an
+    object beyond it is lost), not something drawn. Its visual shape is a quad
+    of alpha 0, which the renderer skips (a body without one would be drawn as a
+    checkered plane).
     """
     half = config.floor_size_m / 2
     collision = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
@@ -100,8 +99,7 @@ def build_floor(config: WorldConfig, *, client: int) -> int:
                                  vertices=[[-half, -half, 0], [half, -half, 0],
                                            [half, half, 0], [-half, half, 0]],
                                  indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
-                                 uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
-                                 rgbaColor=[*config.carpet_color, 1.0],
+                                 rgbaColor=[*config.carpet_color, 0.0],
                                  specularColor=_NO_SPECULAR, physicsClientId=client)
     floor = p.createMultiBody(0, collision, visual, [0, 0, 0], physicsClientId=client)
     p.changeDynamics(floor, -1, lateralFriction=config.carpet_friction, restitution=0.0,

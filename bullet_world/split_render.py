@@ -32,6 +32,7 @@ import numpy as np
 import pybullet as p
 
 from bullet_world.bodies import build_floor, build_object, build_robot
+from bullet_world.camera import draw
 from bullet_world.config import WorldConfig
 from bullet_world.object_set import ObjectSet
 from lexlcm.bus.node import die_with_parent
@@ -58,13 +59,8 @@ def half_projection(projection_matrix: tuple[float, ...], top: bool) -> list[flo
 
 def render_rows(view: Any, config: WorldConfig, top: bool, *, client: int) -> np.ndarray:
     """The top or bottom half (``height // 2`` rows) of :func:`bullet_world.camera.render`."""
-    rows = view.height // 2
-    _, _, rgba, _, _ = p.getCameraImage(
-        view.width, rows, list(view.view_matrix), half_projection(view.projection_matrix, top),
-        lightDirection=config.light_direction, lightAmbientCoeff=config.light_ambient,
-        lightDiffuseCoeff=config.light_diffuse, lightSpecularCoeff=0.0, shadow=0,
-        renderer=p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK, physicsClientId=client)
-    return np.asarray(rgba, dtype=np.uint8).reshape(rows, view.width, 4)[:, :, :3]
+    return draw(view.width, view.height // 2, view.view_matrix,
+                half_projection(view.projection_matrix, top), config, client=client)
 
 
 def render_halves(view: Any, config: WorldConfig, *, client: int) -> np.ndarray:

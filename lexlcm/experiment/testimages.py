@@ -52,9 +52,11 @@ def cache_dir() -> Path:
 
 def test_images_key(data: dict[str, Any]) -> str:
     """Digest of what decides a config's test images: the object set's file, every world
-    setting, the views' seed, count and objects, and the PyBullet build."""
+    setting, the views' seed, count and objects, the PyBullet build and the way frames
+    are made (``bullet_world.camera.RENDERING``)."""
     import pybullet
 
+    from bullet_world.camera import RENDERING
     from bullet_world.object_set import DEFAULT_OBJECTS_PATH
 
     exp = data["experiment"]
@@ -65,7 +67,7 @@ def test_images_key(data: dict[str, Any]) -> str:
                          "seed": exp["test_images_seed"],
                          "per_object": exp["test_images_per_object"],
                          "names": list(exp["new_objects"]),
-                         "pybullet": pybullet.getAPIVersion()},
+                         "pybullet": pybullet.getAPIVersion(), "rendering": RENDERING},
                         sort_keys=True, default=str).encode())
     h.update(objects_file.read_bytes())
     return h.hexdigest()
