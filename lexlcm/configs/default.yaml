@@ -34,12 +34,6 @@ learner:
   # Table 1: W_limit 0.0
   label_policy: {type: behavior_first, w_limit: 0.0}
 
-world:
-  # Each frame is drawn as two halves, the bottom one in a worker process at the same
-  # time: about half the time on two cores. On one CPU the world draws both halves
-  # itself, so the pixels do not depend on the CPUs (tests/world/test_split_render.py).
-  split_render: true
-
 experiment:
   training_objects: [ball, box, cylinder, car]
   new_objects: [new_ball, new_box, new_cylinder, new_car]
