@@ -7,10 +7,8 @@ import numpy as np
 import pytest
 
 from bullet_world import World
-from bullet_world.node import WorldNode
 from lexlcm.bus import conversions as conv
-from lexlcm.bus.node import CAMERA, TRIAL_EVENT, WORLD_CONTROL, Node
-from lexlcm.config.loader import load_config
+from lexlcm.bus.node import CAMERA, TRIAL_EVENT, WORLD_CONTROL
 from lexlcm.msgs import camera_frame_t, trial_event_t, world_control_t
 
 pytestmark = pytest.mark.timeout(300)
@@ -76,46 +74,36 @@ def test_preparing_during_a_trial_is_refused():
         assert world.trial_active
 
 
-def test_the_world_node_does_not_answer_a_prepare_and_starts_the_prepared_trial():
-    import lcm
-
-    config = load_config(None, ["lcm.url=memq://", "lcm.prefix=prep/", "seed=7"])
-    shared = lcm.LCM("memq://")
-    node = Node("caregiver", lc=shared, url="memq://", prefix="prep/", heartbeat_period_s=None)
-    world = WorldNode(config, node=Node("world", lc=shared, url="memq://", prefix="prep/",
-                                        heartbeat_period_s=None))
+def test_the_world_node_does_not_answer_a_prepare_and_starts_the_prepared_trial(memq_world):
+    node, world = memq_world("caregiver", "prep/")
     events: list[trial_event_t] = []
     frames: list[camera_frame_t] = []
     node.subscribe(TRIAL_EVENT, trial_event_t, lambda c, m: events.append(m))
     node.subscribe(CAMERA, camera_frame_t, lambda c, m: frames.append(m))
-    try:
-        def send(command: int, seq: int, trial_id: int, name: str) -> None:
-            msg = world_control_t()
-            msg.seq, msg.command, msg.trial_id, msg.trial_index = seq, command, trial_id, trial_id
-            msg.object_name = name
-            node.publish(WORLD_CONTROL, msg)
-            for _ in range(3):
-                node.spin_once(0.01)
+    def send(command: int, seq: int, trial_id: int, name: str) -> None:
+        msg = world_control_t()
+        msg.seq, msg.command, msg.trial_id, msg.trial_index = seq, command, trial_id, trial_id
+        msg.object_name = name
+        node.publish(WORLD_CONTROL, msg)
+        for _ in range(3):
+            node.spin_once(0.01)
 
-        send(world_control_t.PREPARE_TRIAL, 1, 3, "car")
-        send(world_control_t.PREPARE_TRIAL, 2, 0, "no_such_object")  # dropped, unanswered
-        assert events == [] and frames == []
-        assert world.world.frames_rendered == 1  # the prepared trial's first frame
-        send(world_control_t.START_TRIAL, 3, 3, "car")
-        assert [(e.event, e.control_seq, e.trial_id) for e in events] == \
-            [(trial_event_t.START, 3, 3)]
-        assert world.world.frames_rendered == 1
-        with World(seed=7) as plain:
-            rgb = plain.start_trial("car", 3).rgb
-        assert np.array_equal(conv.image_from_msg(frames[0]), rgb)
-        # during the trial, a PREPARE is ignored: the trial goes on
-        send(world_control_t.PREPARE_TRIAL, 4, 4, "ball")
-        send(world_control_t.PREPARE_PRESENT, 5, 5, "ball")
-        assert world.world.trial_active and world.world.frames_rendered == 1
-        assert [e.event for e in events] == [trial_event_t.START]
-    finally:
-        world.close()
-        node.close()
+    send(world_control_t.PREPARE_TRIAL, 1, 3, "car")
+    send(world_control_t.PREPARE_TRIAL, 2, 0, "no_such_object")  # dropped, unanswered
+    assert events == [] and frames == []
+    assert world.world.frames_rendered == 1  # the prepared trial's first frame
+    send(world_control_t.START_TRIAL, 3, 3, "car")
+    assert [(e.event, e.control_seq, e.trial_id) for e in events] == \
+        [(trial_event_t.START, 3, 3)]
+    assert world.world.frames_rendered == 1
+    with World(seed=7) as plain:
+        rgb = plain.start_trial("car", 3).rgb
+    assert np.array_equal(conv.image_from_msg(frames[0]), rgb)
+    # during the trial, a PREPARE is ignored: the trial goes on
+    send(world_control_t.PREPARE_TRIAL, 4, 4, "ball")
+    send(world_control_t.PREPARE_PRESENT, 5, 5, "ball")
+    assert world.world.trial_active and world.world.frames_rendered == 1
+    assert [e.event for e in events] == [trial_event_t.START]
 
 
 def presented(prepare: str | None) -> tuple[bytes, bytes, int]:
