@@ -21,7 +21,7 @@ import pybullet as p
 from bullet_world.config import WorldConfig
 from bullet_world.object_set import ObjectSpec
 
-__all__ = ["ObjectBody", "RobotBody", "build_floor", "build_object", "build_robot",
+__all__ = ["ObjectBody", "RobotBody", "build_floor", "floor_quad", "build_object", "build_robot",
            "quat_from_yaw", "quat_multiply", "rotate", "yaw_of"]
 
 _Z_TO_X = (0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4))   # +90 deg about y
@@ -82,6 +82,17 @@ def yaw_of(q) -> float:
 
 # --------------------------------------------------------------------------- floor
 
+def floor_quad(half: float, rgba, *, client: int) -> int:
+    """A visual shape: the upward square ``|x|, |y| <= half`` of the plane z = 0 as one
+    quad (two triangles) of colour ``rgba``, without specular; returns its id."""
+    return p.createVisualShape(p.GEOM_MESH,
+                               vertices=[[-half, -half, 0], [half, -half, 0],
+                                         [half, half, 0], [-half, half, 0]],
+                               indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
+                               uvs=[[0, 0], [1, 0], [1, 1], [0, 1]], rgbaColor=list(rgba),
+                               specularColor=_NO_SPECULAR, physicsClientId=client)
+
+
 def build_floor(config: WorldConfig, *, client: int) -> int:
     """The floor: an infinite collision plane; returns the body id.
 
@@ -93,14 +104,8 @@ def build_floor(config: WorldConfig, *, client: int) -> int:
     of alpha 0, which the renderer skips (a body without one would be drawn as a
     checkered plane).
     """
-    half = config.floor_size_m / 2
     collision = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-    visual = p.createVisualShape(p.GEOM_MESH,
-                                 vertices=[[-half, -half, 0], [half, -half, 0],
-                                           [half, half, 0], [-half, half, 0]],
-                                 indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
-                                 rgbaColor=[*config.carpet_color, 0.0],
-                                 specularColor=_NO_SPECULAR, physicsClientId=client)
+    visual = floor_quad(config.floor_size_m / 2, [*config.carpet_color, 0.0], client=client)
     floor = p.createMultiBody(0, collision, visual, [0, 0, 0], physicsClientId=client)
     p.changeDynamics(floor, -1, lateralFriction=config.carpet_friction, restitution=0.0,
                      physicsClientId=client)

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from bullet_world.bodies import floor_quad
 from bullet_world.config import WorldConfig
 
 __all__ = ["CameraView", "camera_view", "project", "in_frame", "render", "axis_angle_deg",
@@ -170,13 +171,8 @@ def _floor_color(color: tuple, light: tuple, ambient: float, diffuse: float
                  ) -> tuple[int, int, int]:
     client = p.connect(p.DIRECT)
     try:
-        quad = p.createVisualShape(p.GEOM_MESH, vertices=[[-1, -1, 0], [1, -1, 0], [1, 1, 0],
-                                                          [-1, 1, 0]],
-                                   indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
-                                   uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
-                                   rgbaColor=[*color, 1.0], specularColor=[0.0, 0.0, 0.0],
-                                   physicsClientId=client)
-        p.createMultiBody(0, -1, quad, [0, 0, 0], physicsClientId=client)
+        p.createMultiBody(0, -1, floor_quad(1.0, [*color, 1.0], client=client), [0, 0, 0],
+                          physicsClientId=client)
         view = p.computeViewMatrix([0, 0, 1], [0, 0, 0], [0, 1, 0], physicsClientId=client)
         proj = p.computeProjectionMatrixFOV(20.0, 1.0, 0.1, 10.0, physicsClientId=client)
         _, _, rgba, _, _ = p.getCameraImage(

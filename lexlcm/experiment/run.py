@@ -311,8 +311,8 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             child.start(env)
         # matplotlib takes half a second to load: it loads while this process waits
         plotting = threading.Thread(target=_import_idly, args=("lexlcm.experiment.plots",),
-                                    daemon=True)
-        if plots:
+                                    daemon=True) if plots else None
+        if plotting is not None:
             plotting.start()
         caregiver = children[-1]
         drawing = None
@@ -323,7 +323,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             codes = {child.name: child.proc.poll() for child in children}
             if codes[caregiver.name] == 0:
                 monitor.close()
-                if plots:
+                if plotting is not None:
                     # the plots need only the event log: drawn while the others stop
                     plotting.join()
                     from lexlcm.experiment.plots import Drawing

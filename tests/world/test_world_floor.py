@@ -8,6 +8,7 @@ import pytest
 
 from bullet_world import World
 from bullet_world import camera as cam
+from bullet_world.bodies import floor_quad
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -15,13 +16,8 @@ pytestmark = pytest.mark.timeout(300)
 def drawn_floor(world: World) -> int:
     """The floor as a visual body of the world's client: one upward quad of the carpet's
     colour over the floor's square."""
-    half = world.config.floor_size_m / 2
-    quad = p.createVisualShape(p.GEOM_MESH, vertices=[[-half, -half, 0], [half, -half, 0],
-                                                      [half, half, 0], [-half, half, 0]],
-                               indices=[0, 1, 2, 0, 2, 3], normals=[[0, 0, 1]] * 4,
-                               uvs=[[0, 0], [1, 0], [1, 1], [0, 1]],
-                               rgbaColor=[*world.config.carpet_color, 1.0],
-                               specularColor=[0, 0, 0], physicsClientId=world.client)
+    quad = floor_quad(world.config.floor_size_m / 2, [*world.config.carpet_color, 1.0],
+                      client=world.client)
     return p.createMultiBody(0, -1, quad, [0, 0, 0], physicsClientId=world.client)
 
 
