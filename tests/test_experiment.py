@@ -83,6 +83,23 @@ def test_summary_from_events(tmp_path):
     json.dumps(s)
 
 
+def test_phase3_identified_counts_trials_in_the_module_of_the_objects_word():
+    # ball -> module 0, box -> module 1; new_ball's trials before trial 12: modules
+    # 0, 0, 1 (2 of 3 in ball's module; its 13th trial, phase_trial 12, not counted);
+    # new_box: -1 (undecided), 1 (1 of 2); a new object whose word no module has: 0 of 1
+    events = [_trial("ball", 0, 2), _trial("box", 1, 2)]
+    for t, (obj, m) in enumerate([("new_ball", 0), ("new_box", -1), ("new_ball", 0),
+                                  ("new_box", 1), ("new_ball", 1), ("new_cup", 0)]):
+        events.append({**_trial(obj, m, 2, phase=3), "phase_trial": t})
+    events.append({**_trial("new_ball", 1, 2, phase=3), "phase_trial": 12})
+    s = summarize(events, seed=0, training_objects=["ball", "box"],
+                  labels={"ball": "ball", "box": "box", "new_ball": "ball", "new_box": "box",
+                          "new_cup": "cup"})
+    assert s["phase3_identified"] == {"new_ball": {"trials": 3, "identified": 2},
+                                      "new_box": {"trials": 2, "identified": 1},
+                                      "new_cup": {"trials": 1, "identified": 0}}
+
+
 def test_summary_bijection_false_when_two_modules_share_a_label():
     events = [_trial("ball", 0, 2), _trial("box", 1, 2),
               {"event": "label", "labels": ["ball", "box"], "hebbian": [[0.5, 0.0], [0.2, 0.1]]}]

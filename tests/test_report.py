@@ -67,7 +67,8 @@ def test_a_run_that_meets_all_four():
     assert row["min_consistency"] == {"object": "cylinder", "value": 0.95}
     assert row["success"]["12"]["mean"] == pytest.approx(0.85)
     # lowest new object at trial 12: new_car 0.6
-    assert row["lowest"] == {"object": "new_car", "success": 0.6, "trial": 12}
+    assert row["lowest"] == {"object": "new_car", "success": 0.6, "trial": 12,
+                             "identified": None, "trials": None}
 
 
 @pytest.mark.parametrize("criterion, changes", [
@@ -86,7 +87,8 @@ def test_a_run_failing_exactly_one_criterion(criterion, changes):
     if criterion == "success":
         # (1 + 0.9 + 0.6 + 0.69) / 4 = 0.7975: printed so that it cannot read as 0.80
         assert missed["success"] == "0.7975 < 0.8 at trial 12"
-        assert row["lowest"] == {"object": "new_cylinder", "success": 0.6, "trial": 12}
+        assert row["lowest"] == {"object": "new_cylinder", "success": 0.6, "trial": 12,
+                                 "identified": None, "trials": None}
     if criterion == "consistency":
         assert missed["consistency"] == "box 0.89 < 0.9"
 
@@ -113,7 +115,25 @@ def test_a_run_without_an_evaluation_at_trial_12_fails_success():
     assert row["success"]["12"] is None and row["success"]["20"] is None
     assert report.failure(row)["missed"]["success"] == "no evaluation at trial 12"
     # the lowest object then comes from the last evaluation (ties: the first named)
-    assert row["lowest"] == {"object": "new_cylinder", "success": 0.0, "trial": 2}
+    assert row["lowest"] == {"object": "new_cylinder", "success": 0.0, "trial": 2,
+                             "identified": None, "trials": None}
+
+
+def test_a_failing_run_says_whether_its_lowest_object_was_told_by_behaviour():
+    # new_cylinder lowest at trial 12 (0.1): all 3 of its trials went to its word's
+    # module, so its look was named wrong; the table says "3 of 3"
+    s = summary(at={0: (0, 0, 0, 0), 12: (1.0, 1.0, 0.1, 0.9)})
+    s["phase3_identified"] = {"new_ball": {"trials": 3, "identified": 3},
+                              "new_cylinder": {"trials": 3, "identified": 3}}
+    row = run_row(s, config="c", objects="o", directory="run")
+    assert row["lowest"]["identified"] == 3 and row["lowest"]["trials"] == 3
+    text = to_markdown(build_report([report.Run("run", "c", "o", 0, s)]))
+    assert "| its trials in its word's module |" in text
+    assert re.search(r"new_cylinder 0\.10 \(trial 12\) \| 3 of 3 \|", text)
+    # an older summary without the field: "-"
+    del s["phase3_identified"]
+    text = to_markdown(build_report([report.Run("run", "c", "o", 0, s)]))
+    assert re.search(r"new_cylinder 0\.10 \(trial 12\) \| - \|", text)
 
 
 # ---------------------------------------------------------------- groups

@@ -26,6 +26,9 @@ from typing import Any
 
 import numpy as np
 
+#: the phase-3 trial at which the paper's success figure is read (section 3.5, Fig. 13)
+SUCCESS_TRIAL = 12
+
 
 def phase1_schedule(objects: Sequence[str], blocks: Sequence[int], total: int,
                     rng: np.random.Generator | None = None) -> list[str]:
@@ -165,12 +168,31 @@ def summarize(events: Iterable[dict[str, Any]], *, seed: int,
         "phase1_trials": len(trials1),
         "phase3_trials": len(trials3),
         "phase3_object_module": _phase3_modules(trials3),
+        "phase3_identified": _phase3_identified(trials3, object_module, labels),
         "success": success,
         "success_before": success[0]["mean"] if success and success[0]["trial"] == 0 else None,
-        "success_at_12": next((s["mean"] for s in success if s["trial"] == 12), None),
+        "success_at_12": next((s["mean"] for s in success if s["trial"] == SUCCESS_TRIAL), None),
         "success_final": success[-1]["mean"] if success else None,
         "trials_to_80": trials_to_80,
     }
+
+
+def _phase3_identified(trials3: list[dict[str, Any]], object_module: dict[str, int | None],
+                       labels: dict[str, str], before: int = SUCCESS_TRIAL) -> dict[str, dict[str, int]]:
+    """New object -> ``{"trials": n, "identified": k}``: of its phase-3 trials before
+    trial ``before`` (the success criterion's), the ``k`` whose module was that of the
+    training object with its word. A new object named wrongly with ``k == n`` was told
+    by its behaviour and misnamed by its look (the behaviour categoriser); with ``k < n``
+    its behaviour was not told (the behaviour learner)."""
+    word_module = {labels.get(name): m for name, m in object_module.items() if m is not None}
+    out: dict[str, dict[str, int]] = {}
+    for name in sorted({e["object"] for e in trials3}):
+        chosen = [int(e["module"]) for e in trials3
+                  if e["object"] == name and int(e.get("phase_trial", 0)) < before]
+        target = word_module.get(labels.get(name))
+        out[name] = {"trials": len(chosen),
+                     "identified": sum(1 for m in chosen if target is not None and m == target)}
+    return out
 
 
 def _phase3_modules(trials3: list[dict[str, Any]]) -> dict[str, int]:

@@ -16,10 +16,10 @@ object set:
 For each group it counts the runs meeting each of the paper's criteria and all
 four, gives mean and spread of the labelling success before phase 3 and at
 phase-3 trials 12 and 20, overall and per new object, and lists the failing runs
-with their lowest new object. The stages are pure functions, testable without
-files: :func:`run_row` (one summary -> one row), :func:`aggregate` (rows ->
-groups), :func:`to_markdown` and :func:`to_json`; :func:`load_runs` and
-:func:`write_report` touch the disk.
+with their lowest new object and how many of its trials went to its word's module.
+The stages are pure functions, testable without files: :func:`run_row` (one
+summary -> one row), :func:`aggregate` (rows -> groups), :func:`to_markdown` and
+:func:`to_json`; :func:`load_runs` and :func:`write_report` touch the disk.
 """
 
 from __future__ import annotations
@@ -37,13 +37,13 @@ import numpy as np
 import yaml
 
 from lexlcm.errors import LexlcmError
+from lexlcm.experiment.protocol import SUCCESS_TRIAL
 
 #: every training object keeps its module on at least this share of its trials
 CONSISTENCY_MIN = 0.9
-#: mean labelling success of the new objects the paper reaches (section 3.5) ...
+#: mean labelling success of the new objects the paper reaches (section 3.5) at
+#: phase-3 trial SUCCESS_TRIAL
 SUCCESS_MIN = 0.8
-#: ... after this many phase-3 trials
-SUCCESS_TRIAL = 12
 #: the end of the paper's phase 3 (Fig. 13)
 FINAL_TRIAL = 20
 #: (trial, heading) of the success columns; trial 0 is the evaluation before phase 3
@@ -249,7 +249,9 @@ def run_row(summary: Mapping[str, Any], *, config: str = "", objects: str = "",
     ``seed`` overrides the summary's (a sweep names it in ``sweep_run.json``).
 
     ``lowest`` is the new object with the lowest success at trial ``SUCCESS_TRIAL``
-    (at the last evaluation if the run has none at that trial).
+    (at the last evaluation if the run has none at that trial), with how many of its
+    trials before then went to its word's module (``identified`` of ``trials``; None
+    when the summary does not say: ``phase3_identified``).
     """
     success = {int(p["trial"]): p for p in summary["success"]}
     consistency = summary["module_consistency"]
@@ -260,8 +262,11 @@ def run_row(summary: Mapping[str, Any], *, config: str = "", objects: str = "",
     lowest = None
     if point and point["per_object"]:
         name = min(point["per_object"], key=point["per_object"].get)
+        told = (summary.get("phase3_identified") or {}).get(name)
         lowest = {"object": name, "success": float(point["per_object"][name]),
-                  "trial": int(point["trial"])}
+                  "trial": int(point["trial"]),
+                  "identified": None if told is None else int(told["identified"]),
+                  "trials": None if told is None else int(told["trials"])}
     at = {t: success.get(t) for t, _ in SUCCESS_POINTS}
     criteria = {
         "modules": summary["modules"] == len(consistency),
@@ -455,6 +460,12 @@ def to_markdown(report: Mapping[str, Any], figure: str | None = None) -> str:
                    "mean (min-max) over the runs; the tables per group add the population "
                    "standard deviation (sd), and the number of runs (n) where some runs have "
                    "no evaluation at that trial."), ""]
+    if any(g["failing"] for g in groups):
+        lines[-1:] = ["", (f"A failing run's lowest new object gives how many of its trials "
+                           f"before trial {SUCCESS_TRIAL} went to the module of the training "
+                           f"object with its word: all of them, and its behaviour was told "
+                           f"but its look named wrong (the behaviour categoriser); fewer, and "
+                           f"its behaviour was not told (the behaviour learner)."), ""]
     header = ["config", "objects", "runs", *(h for h, _ in CRITERIA.values()), "all four",
               *(heading for _, heading in SUCCESS_POINTS)]
     lines += _table(header, (
@@ -490,14 +501,23 @@ def to_markdown(report: Mapping[str, Any], figure: str | None = None) -> str:
                            f"{wall['max']:.0f}).")]
         if g["failing"]:
             lines += ["", "Runs that fail:", ""]
-            lines += _table(["seed", "run", "fails", "lowest new object"], (
+            lines += _table(["seed", "run", "fails", "lowest new object",
+                             "its trials in its word's module"], (
                 [f["seed"], f"`{f['directory']}`",
                  "; ".join(f"{c}: {why}" for c, why in f["missed"].items()),
                  "-" if f["lowest"] is None else
                  f"{f['lowest']['object']} {f['lowest']['success']:.2f} "
-                 f"(trial {f['lowest']['trial']})"]
+                 f"(trial {f['lowest']['trial']})", _identified(f["lowest"])]
                 for f in g["failing"]))
     return "\n".join(lines) + "\n"
+
+
+def _identified(lowest: Mapping[str, Any] | None) -> str:
+    """``k of n``: the lowest new object's trials before trial SUCCESS_TRIAL that went
+    to its word's module (all of them: its look was named wrong, not its behaviour)."""
+    if lowest is None or lowest.get("trials") is None:
+        return "-"
+    return f"{lowest['identified']} of {lowest['trials']}"
 
 
 def _run_cells(row: Mapping[str, Any]) -> list[str]:
