@@ -200,17 +200,6 @@ class Categorizer(Plugin):
         k = _best_category(y)
         return None if k is None else (k, float(y[k]))
 
-    def familiarity(self, x: np.ndarray, k: int) -> float:
-        """How well ``x`` is covered by category ``k``: the largest unit response
-        z_j(x) of eq. (8) among the units that vote mostly for ``k`` (0 when none).
-
-        Unlike the output y_k (eq. 9), which grows with the weights, this is in
-        [0, 1] and depends on distance alone, so it can tell "a view of an object
-        this category was trained on" (close to 1) from "the least unlike of
-        several unfamiliar categories" (close to 0).
-        """
-        raise NotImplementedError
-
     def train(self, x: np.ndarray, k: int) -> bool:
         """Learn that ``x`` belongs to category ``k`` (growing categories up to ``k``).
 
@@ -381,17 +370,6 @@ class AdaptiveNetwork(Categorizer):
     def _responses(self, x: np.ndarray) -> np.ndarray:
         return _unit_response(self._units.distances(x), self.sigma, self.reach)  # (14), (8)
 
-    def familiarity(self, x: np.ndarray, k: int) -> float:
-        k = self._check_k(k)
-        if k >= self._n_categories or self._units.n == 0:
-            return 0.0
-        weights = self.weights
-        owners = np.argmax(weights, axis=0)
-        mine = (owners == k) & (weights[k] > 0)
-        if not mine.any():
-            return 0.0
-        return float(self.responses(x)[mine].max())
-
     def outputs(self, x: np.ndarray) -> np.ndarray:
         return self._live_weights() @ self._responses(self._check_x(x))  # eq. (9)
 
@@ -516,12 +494,6 @@ class NearestNeighbour(Categorizer):
         nearest = np.full(self._n_categories, np.inf)
         np.minimum.at(nearest, self._categories[:self._examples.n], d)
         return _unit_response(nearest, self.sigma)  # exp(-inf) = 0 for empty categories
-
-    def familiarity(self, x: np.ndarray, k: int) -> float:
-        k = self._check_k(k)
-        if k >= self._n_categories:
-            return 0.0
-        return float(self.outputs(x)[k])  # the nearest example of k, eq. (8) of its distance
 
     def train(self, x: np.ndarray, k: int) -> bool:
         """Store ``(x, k)``; returns True when ``x`` was already classified as ``k``."""

@@ -452,20 +452,3 @@ def test_inconsistent_state_is_refused(change, match):
     state = {**net.state_dict(), **change}
     with pytest.raises(CheckpointError, match=match):
         small_network().load_state_dict(state)
-
-
-def test_familiarity_is_the_nearest_own_unit_response_by_hand():
-    from lexlcm.core.categorize import AdaptiveNetwork, NearestNeighbour
-
-    for cls in (AdaptiveNetwork, NearestNeighbour):
-        net = cls(sigma=0.4, dim=2)
-        net.train(np.array([1.0, 0.0]), 0)    # the first example always makes a unit
-        net.train(np.array([0.0, 1.0]), 1)
-        x = np.array([0.5, 0.5])
-        # chi2([.5,.5],[1,0]) = .25/1.5 + .25/.5 = 2/3; z = exp(-.5 (2/3 / .4)^2) = 0.24935
-        assert net.familiarity(x, 0) == pytest.approx(np.exp(-0.5 * (2 / 3 / 0.4) ** 2), rel=1e-12)
-        assert net.familiarity(np.array([0.0, 1.0]), 1) == pytest.approx(1.0)
-        # unknown category, and a category with no unit, are unfamiliar
-        assert net.familiarity(x, 5) == 0.0
-        net.add_category()
-        assert net.familiarity(x, 2) == 0.0
