@@ -178,12 +178,14 @@ def summarize(events: Iterable[dict[str, Any]], *, seed: int,
 
 
 def _phase3_identified(trials3: list[dict[str, Any]], object_module: dict[str, int | None],
-                       labels: dict[str, str], before: int = SUCCESS_TRIAL) -> dict[str, dict[str, int]]:
+                       labels: dict[str, str], before: int = SUCCESS_TRIAL
+                       ) -> dict[str, dict[str, int]]:
     """New object -> ``{"trials": n, "identified": k}``: of its phase-3 trials before
     trial ``before`` (the success criterion's), the ``k`` whose module was that of the
-    training object with its word. A new object named wrongly with ``k == n`` was told
-    by its behaviour and misnamed by its look (the behaviour categoriser); with ``k < n``
-    its behaviour was not told (the behaviour learner)."""
+    training object with its word (``object_module``; module indices as the trial events
+    give them). A new object named wrongly with ``k == n`` was told by its behaviour and
+    misnamed by its look (the behaviour categoriser); with ``k < n`` its behaviour was
+    not told (the behaviour learner)."""
     word_module = {labels.get(name): m for name, m in object_module.items() if m is not None}
     out: dict[str, dict[str, int]] = {}
     for name in sorted({e["object"] for e in trials3}):
