@@ -85,7 +85,7 @@ def test_summary_from_events(tmp_path):
 
 def test_phase3_identified_counts_trials_in_the_module_of_the_objects_word():
     # ball -> module 0, box -> module 1; new_ball's trials before trial 12: modules
-    # 0, 0, 1 (2 of 3 in ball's module; its 13th trial, phase_trial 12, not counted);
+    # 0, 0, 1 (2 of 3 in ball's module; its trial at phase_trial 12 is not counted);
     # new_box: -1 (undecided), 1 (1 of 2); a new object whose word no module has: 0 of 1
     events = [_trial("ball", 0, 2), _trial("box", 1, 2)]
     for t, (obj, m) in enumerate([("new_ball", 0), ("new_box", -1), ("new_ball", 0),
