@@ -257,7 +257,10 @@ class AdaptiveNetwork(Categorizer):
        category ``k`` and every unit ``j`` (eq. 10; a unit has a weight to every
        category, and only row ``k`` changes);
        failure: a new unit centred on ``x`` with weight ``w0`` to ``k`` and 0 to the
-       other categories;
+       other categories. With ``cover`` > 0 (not in the paper) a success whose nearest
+       unit of ``k`` (a unit whose largest weight is to ``k``) answers ``x`` below
+       ``cover`` makes a unit too: a view of ``k`` that its units reach only weakly,
+       won by ``k`` because nothing else is nearer, gets a unit of its own;
     2. ``w_kj *= alpha`` for every ``k`` and ``j`` (eq. 11), the new unit included.
 
     A unit is locally reactive: it answers 0 beyond ``reach`` widths (3: below
@@ -285,6 +288,8 @@ class AdaptiveNetwork(Categorizer):
             the unit with the smallest total weight ``sum_k w_kj`` (the most
             forgotten one, ties to the lowest index) is replaced. ``None``: unlimited,
             as in the paper.
+        cover: the response (eq. 8) of a category's nearest own unit below which a
+            success makes a unit as a failure does; 0, the paper's rule: never.
         dim: length of the feature vectors.
     """
 
@@ -303,11 +308,14 @@ class AdaptiveNetwork(Categorizer):
                        low_open=True),
         "max_units": Param(int, None, "replace the least-weighted unit beyond this many "
                            "units (null: unlimited, as in the paper)", low=1, nullable=True),
+        "cover": Param(float, 0.0, "a success still makes a unit when the category's "
+                       "nearest own unit answers x below this (eq. 8); 0: a unit only on "
+                       "failure, as in the paper", low=0.0, high=1.0),
     }
 
     def __init__(self, *, beta: float = 1.0, alpha: float = 0.99, w0: float = 0.5,
                  sigma: float = DEFAULT_SIGMA, reach: float = 3.0,
-                 max_units: int | None = None, dim: int):
+                 max_units: int | None = None, cover: float = 0.0, dim: int):
         super().__init__(dim=dim)
         self.beta = beta
         self.alpha = alpha
@@ -315,6 +323,7 @@ class AdaptiveNetwork(Categorizer):
         self.sigma = sigma
         self.reach = reach
         self.max_units = max_units
+        self.cover = cover
         self.check_params()
         self._n_updates = 0
         self._units = _RowStore(self.dim)
@@ -388,8 +397,10 @@ class AdaptiveNetwork(Categorizer):
         k = self._check_k(k)
         self.ensure_categories(k + 1)
         z = self._responses(x)
-        success = _best_category(self._live_weights() @ z) == k  # eq. (9)
-        if success:
+        weights = self._live_weights()
+        success = _best_category(weights @ z) == k  # eq. (9)
+        own = (weights.argmax(axis=0) == k) & (weights[k] > 0)  # units voting mostly for k
+        if success and (self.cover <= 0.0 or z[own].max(initial=0.0) >= self.cover):
             # eq. (10): w_kj <- w_kj + beta z_j(x), for the matching category only
             self._weights[k, :self._units.n] += self.beta * z
         else:

@@ -153,6 +153,26 @@ def test_an_input_far_from_every_unit_gets_a_unit_of_its_own():
     np.testing.assert_allclose(net.outputs(B), [0.495], rtol=1e-12, atol=0)
 
 
+@pytest.mark.parametrize("cover, units", [(0.0, 1), (0.1, 1), (0.2, 2)])
+def test_cover_makes_a_unit_for_a_success_its_category_reaches_weakly(cover, units):
+    """X is won by category 0, the only one (a success either way); A's unit answers X
+    with e^-2 = 0.1353. Below cover 0.2 that makes X a unit of its own (weight 0.99 x
+    0.5, A's unit keeps 0.99 x 0.495); at cover 0.1 or 0 (the paper's rule) A's unit is
+    reinforced instead: (0.495 + e^-2) x 0.99 (eq. 10, then eq. 11)."""
+    net = small_network(cover=cover)
+    net.train(A, 0)
+    assert net.train(X, 0) is True
+    assert net.n_units == units
+    expected = [0.99 * 0.495, 0.99 * 0.5] if units == 2 else [0.99 * (0.495 + E2)]
+    np.testing.assert_allclose(net.weights[0], expected, rtol=1e-12, atol=0)
+
+
+def test_cover_outside_0_1_is_refused():
+    with pytest.raises(ConfigError, match=r"learner\.behavior_categorizer\.cover"):
+        build("categorizer", {"type": "adaptive_network", "cover": 1.5},
+              key_path="learner.behavior_categorizer", dim=3)
+
+
 def test_adaptive_network_success_failure_and_decay_order():
     net = small_network()
     net.train(A, 0)
