@@ -399,8 +399,7 @@ class AdaptiveNetwork(Categorizer):
         z = self._responses(x)
         weights = self._live_weights()
         success = _best_category(weights @ z) == k  # eq. (9)
-        own = (weights.argmax(axis=0) == k) & (weights[k] > 0)  # units voting mostly for k
-        if success and (self.cover <= 0.0 or z[own].max(initial=0.0) >= self.cover):
+        if success and (self.cover <= 0.0 or self._own_cover(weights, z, k) >= self.cover):
             # eq. (10): w_kj <- w_kj + beta z_j(x), for the matching category only
             self._weights[k, :self._units.n] += self.beta * z
         else:
@@ -409,6 +408,12 @@ class AdaptiveNetwork(Categorizer):
         self._live_weights()[...] *= self.alpha
         self._n_updates += 1
         return success
+
+    @staticmethod
+    def _own_cover(weights: np.ndarray, z: np.ndarray, k: int) -> float:
+        """The largest response ``z_j`` among the units whose largest weight is to ``k``."""
+        own = (weights.argmax(axis=0) == k) & (weights[k] > 0)
+        return float(z[own].max(initial=0.0))
 
     def _add_unit(self, x: np.ndarray, k: int) -> None:
         if self.max_units is not None and self._units.n >= self.max_units:
