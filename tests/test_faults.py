@@ -217,13 +217,19 @@ def test_learner_states_parse_back(state, parsed):
 
 # ---------------------------------------------------------------------------- scenarios
 
+def stderrs(report) -> str:
+    """Every run's stderr in full (a list as the message would be cut to a line)."""
+    return "\n".join(f"--- run {i} (exit {code}):\n{err}" for i, (code, err)
+                     in enumerate(zip(report.returncodes, report.stderr)))
+
+
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     return tmp_path_factory.mktemp("faults")
 
 
 def assert_nothing_lost(report):
-    assert report.returncodes and report.returncodes[-1] == 0, report.stderr
+    assert report.returncodes and report.returncodes[-1] == 0, stderrs(report)
     assert report.lost == [], report.lost
 
 
@@ -232,7 +238,7 @@ def assert_nothing_lost(report):
 @pytest.mark.timeout(240)
 def test_world_killed_mid_trial_is_restarted_and_the_run_completes(workdir):
     report = fault_inject.kill_world(workdir / "kill_world")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     assert report.injected == {"SIGKILL world": 1}
     assert report.observed["restarts"] == {"world": 1, "learner": 0, "caregiver": 0}
     # the learner undid the partial trial and the caregiver ran it again
@@ -249,7 +255,7 @@ def test_learner_killed_then_resumed_gives_the_uninterrupted_summary(workdir):
     report = fault_inject.kill_learner_resume(workdir / "kill_learner_resume")
     assert report.injected == {"SIGKILL learner": 1}
     # the run stopped with the learner (exit 1 names it), `lexlcm run --resume` finished it
-    assert report.returncodes == [1, 0], report.stderr
+    assert report.returncodes == [1, 0], stderrs(report)
     assert "learner exited with status -9" in report.stderr[0]
     assert_nothing_lost(report)
 
@@ -259,7 +265,7 @@ def test_learner_killed_then_resumed_gives_the_uninterrupted_summary(workdir):
 @pytest.mark.timeout(240)
 def test_learner_killed_twice_is_restarted_from_its_checkpoint(workdir):
     report = fault_inject.kill_learner_restart(workdir / "kill_learner_restart")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     assert report.injected == {"SIGKILL learner": 2}
     assert report.observed["restarts"] == {"world": 0, "learner": 2, "caregiver": 0}
     # mid-trial: the trial was run again; during labels: the label was given again
@@ -274,7 +280,7 @@ def test_learner_killed_twice_is_restarted_from_its_checkpoint(workdir):
 def test_a_silent_world_and_a_silent_learner_are_waited_out(workdir):
     report = fault_inject.pause(workdir / "pause")
     assert len(report.injected) == 2, report.injected
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     observed = report.observed
     assert any(s.endswith("waiting for the world (heartbeat lost)") for s in observed["learner"])
     assert any(s.endswith("waiting for the learner (heartbeat lost)") for s in observed["world"])
@@ -288,7 +294,7 @@ def test_a_silent_world_and_a_silent_learner_are_waited_out(workdir):
 @pytest.mark.timeout(240)
 def test_ten_percent_loss_in_both_directions_changes_nothing(workdir):
     report = fault_inject.lossy(workdir / "lossy")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     # every node lost some of what it published: requests, replies, frames, statuses
     for node in ("world", "learner", "caregiver"):
         assert report.injected[f"payloads dropped by {node}"] > 0, report.injected
@@ -303,7 +309,7 @@ def test_ten_percent_loss_in_both_directions_changes_nothing(workdir):
 @pytest.mark.timeout(240)
 def test_lost_frames_are_asked_for_again(workdir):
     report = fault_inject.lossy_frames(workdir / "lossy_frames")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     assert report.injected["payloads dropped by world"] > 0
     observed = report.observed
     assert observed["learner:frames_asked_again"] > 0  # after an action
@@ -318,7 +324,7 @@ def test_lost_frames_are_asked_for_again(workdir):
 @pytest.mark.timeout(240)
 def test_ten_thousand_bad_payloads_are_counted_and_change_nothing(workdir):
     report = fault_inject.garbage(workdir / "garbage")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     assert report.injected["payloads"] == 10_000
     assert report.observed["restarts"] == {"world": 0, "learner": 0, "caregiver": 0}
     # the flood ended while the run went on, and the counters account for each payload
@@ -339,7 +345,7 @@ def test_ten_thousand_bad_payloads_are_counted_and_change_nothing(workdir):
 def test_a_corrupted_checkpoint_is_refused_and_the_previous_one_resumes(workdir):
     report = fault_inject.corrupt_checkpoint(workdir / "corrupt_checkpoint")
     # killed (1), refused in one line (2), resumed from previous.json (0)
-    assert report.returncodes == [1, 2, 0], report.stderr
+    assert report.returncodes == [1, 2, 0], stderrs(report)
     refusal = report.observed["refusal"]
     assert len(refusal.splitlines()) == 1 and "Traceback" not in refusal
     assert "checksum mismatch" in refusal and "previous.json" in refusal
@@ -354,7 +360,7 @@ def test_a_corrupted_checkpoint_is_refused_and_the_previous_one_resumes(workdir)
 @pytest.mark.timeout(240)
 def test_caregiver_killed_mid_trial_is_restarted_from_its_event_log(workdir):
     report = fault_inject.kill_caregiver(workdir / "kill_caregiver")
-    assert report.returncodes == [0], report.stderr
+    assert report.returncodes == [0], stderrs(report)
     assert report.injected == {"SIGKILL caregiver": 1}
     observed = report.observed
     assert observed["restarts"] == {"world": 0, "learner": 0, "caregiver": 1}

@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -59,6 +62,51 @@ def test_short_experiment_writes_every_output(tmp_path):
     assert saved.data["seed"] == 3
     assert saved.data["experiment"]["phase1_trials"] == 4
     assert (out / "learner" / "checkpoint" / "state.json").exists()
+
+
+def _alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie, dead but not yet reaped, counts as ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.udpm
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl(PR_SET_PDEATHSIG)")
+def test_the_children_of_a_killed_run_die_with_it(tmp_path):
+    """SIGKILL leaves ``lexlcm run`` no chance to stop its world, learner and caregiver
+    (each in a session of its own): the kernel stops them when the run dies."""
+    from lexlcm.experiment.sweep import _descendants
+
+    config = tmp_path / "tiny.yaml"
+    config.write_text(TINY)
+    proc = subprocess.Popen([sys.executable, "-m", "lexlcm", "run", str(config), "--out",
+                             str(tmp_path / "a"), "--quiet"], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    children: list[int] = []
+    try:
+        deadline = time.monotonic() + 120
+        while len(children) < 3 and time.monotonic() < deadline:  # world, learner, caregiver
+            assert proc.poll() is None, f"the run exited ({proc.returncode}) too soon"
+            time.sleep(0.1)
+            children = _descendants(proc.pid)
+        assert len(children) >= 3, f"the run started {len(children)} children in 120 s"
+        time.sleep(1.0)  # past their start-up, into the experiment
+        proc.kill()
+        proc.wait(10)
+        deadline = time.monotonic() + 20
+        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        survivors = [c for c in children if _alive(c)]
+        assert not survivors, f"{len(survivors)} children outlived the killed run"
+    finally:
+        for c in children:
+            if _alive(c):
+                os.kill(c, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
 
 
 @pytest.mark.udpm

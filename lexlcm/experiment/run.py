@@ -44,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 from lexlcm.bus.transport import resolve_url, udpm_ttl
+from lexlcm.cli import PARENT_PID_ENV
 from lexlcm.config.loader import Config, apply_override, load_from_args
 from lexlcm.config.schema import config_warnings
 from lexlcm.errors import CheckpointError, ConfigError, LexlcmError, shown
@@ -299,10 +300,12 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
                             f"{re.escape(prefix)}LABEL_QUERY"]
         recorder = Child("recorder", record_argv, out / "recorder.log")
     env = dict(os.environ)
+    env[PARENT_PID_ENV] = str(os.getpid())  # the children die with this process
     if config.data["lcm"]["url"]:
         env["LCM_DEFAULT_URL"] = config.data["lcm"]["url"]
     max_restarts = int(config.data["run"]["max_restarts"])
     monitor = _ProgressMonitor(config, enabled=progress)
+    plotting = None
     try:
         if recorder is not None:
             recorder.start(env)
@@ -310,9 +313,9 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
         for child in children:
             child.start(env)
         # matplotlib takes half a second to load: it loads while this process waits
-        plotting = threading.Thread(target=_import_idly, args=("lexlcm.experiment.plots",),
-                                    daemon=True) if plots else None
-        if plotting is not None:
+        if plots:
+            plotting = threading.Thread(target=_import_idly, args=("lexlcm.experiment.plots",),
+                                        daemon=True)
             plotting.start()
         caregiver = children[-1]
         drawing = None
@@ -354,6 +357,10 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
             child.wait()
         if recorder is not None:
             recorder.stop()
+        if plotting is not None:
+            # A process that exits while a thread imports C extensions can abort in
+            # exit() (SIGABRT): the import ends first, also when the run failed.
+            plotting.join()
     summary_path = out / "summary.json"
     try:
         if not summary_path.exists():
