@@ -152,3 +152,14 @@ def test_default_config_is_table_1():
     assert (data["association"]["delta_inc"], data["association"]["delta_dec"]) == (0.1, 0.1)
     assert data["label_policy"]["w_limit"] == 0.0
     assert yaml.safe_load(load_config(None).to_yaml())["seed"] == 0
+
+
+def test_only_the_paper_config_makes_units_only_for_wrong_classifications():
+    """``cover`` is not in the paper: ``paper`` sets it back to 0 over the default's."""
+    from lexlcm.config.loader import shipped_config_names
+
+    for name in shipped_config_names():
+        learner = load_config(name).data["learner"]
+        want = 0.0 if name == "paper" else 0.3
+        assert learner["behavior_categorizer"].get("cover", 0.0) == want, name
+        assert learner["label_categorizer"].get("cover", 0.0) == 0.0, name

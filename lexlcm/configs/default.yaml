@@ -25,8 +25,11 @@ learner:
   # 0.15 suits the chi-square distances of eq. (14) measured between rendered views
   # (median 0.04-0.21 between views of one object, 0.38-2.0 between objects;
   # docs/categorization.md). reach (not in the paper): a unit answers 0 beyond 3 sigma.
+  # cover (not in the paper, behaviour network only): a frame its module wins still makes
+  # a unit when the module's nearest own unit answers it below 0.3 (about 1.55 sigma
+  # away), so that a new object's few frames each trial cover its views.
   behavior_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15,
-                         reach: 3.0}
+                         reach: 3.0, cover: 0.3}
   label_categorizer: {type: adaptive_network, beta: 1.0, alpha: 0.99, w0: 0.5, sigma: 0.15,
                       reach: 3.0}
   # Table 1: delta_inc 0.1, delta_dec 0.1
