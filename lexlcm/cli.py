@@ -16,6 +16,7 @@ import sys
 from collections.abc import Callable
 
 from lexlcm import __version__
+from lexlcm.bus.process import die_with_run
 from lexlcm.errors import LexlcmError
 
 
@@ -361,25 +362,6 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
-#: Set by ``lexlcm run`` in its children's environment: the pid of the run. A child whose
-#: parent is that process dies with it (SIGTERM, as when the run stops it), so that no
-#: world, learner or caregiver outlives a run that was killed.
-PARENT_PID_ENV = "LEXLCM_RUN_PID"
-
-
-def _die_with_run() -> None:
-    parent = os.environ.get(PARENT_PID_ENV, "")
-    if not parent.isdigit() or os.getppid() != int(parent):
-        return  # started by hand, or by a process that is not the run
-    import signal
-
-    from lexlcm.bus.node import die_with_parent
-
-    die_with_parent(signal.SIGTERM)
-    if os.getppid() != int(parent):  # the run died before the kernel was told
-        sys.exit(1)
-
-
 def main(argv: list[str] | None = None) -> int:
     if not faulthandler.is_enabled():
         # A crash in a C library (SIGSEGV, SIGABRT) shows the Python stack of every thread.
@@ -387,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
             faulthandler.enable()
         except (AttributeError, ValueError, OSError):  # stderr is not a file
             pass
-    _die_with_run()
+    die_with_run()
     parser = make_parser()
     args = parser.parse_args(argv)
     if args.command is None:

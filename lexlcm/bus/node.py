@@ -44,7 +44,6 @@ import logging
 import os
 import re
 import signal
-import sys
 import threading
 import time
 from collections import OrderedDict
@@ -52,6 +51,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
+from lexlcm.bus.process import die_with_parent
 from lexlcm.bus.transport import (
     SELF_TEST_CHANNEL,
     MessageDecodeError,
@@ -686,19 +686,6 @@ class HeartbeatMonitor:
         """Spin the node until ``name`` is alive or ``timeout_s`` passes; returns ``is_alive``."""
         self.node.spin(until=lambda: self.is_alive(name), timeout_s=timeout_s)
         return self.is_alive(name)
-
-
-#: prctl option: the signal a process gets when its parent dies.
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent(signum: int) -> None:
-    """Have the kernel send this process ``signum`` when its parent dies (Linux; elsewhere
-    nothing): for a child that must not outlive the process that started it."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        ctypes.CDLL(None).prctl(_PR_SET_PDEATHSIG, int(signum))
 
 
 #: Requests sent ahead (:meth:`Requester.send_ahead`) whose replies are still waited for.

@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lexlcm.bus.process import RUN_PID_ENV
 from lexlcm.bus.transport import resolve_url, udpm_ttl
-from lexlcm.cli import PARENT_PID_ENV
 from lexlcm.config.loader import Config, apply_override, load_from_args
 from lexlcm.config.schema import config_warnings
 from lexlcm.errors import CheckpointError, ConfigError, LexlcmError, shown
@@ -300,7 +300,7 @@ def run_once(config: Config, out: Path, *, restart_dead: bool, record: bool,
                             f"{re.escape(prefix)}LABEL_QUERY"]
         recorder = Child("recorder", record_argv, out / "recorder.log")
     env = dict(os.environ)
-    env[PARENT_PID_ENV] = str(os.getpid())  # the children die with this process
+    env[RUN_PID_ENV] = str(os.getpid())  # the children die with this process
     if config.data["lcm"]["url"]:
         env["LCM_DEFAULT_URL"] = config.data["lcm"]["url"]
     max_restarts = int(config.data["run"]["max_restarts"])
