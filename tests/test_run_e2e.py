@@ -15,6 +15,7 @@ import yaml
 
 from lexlcm.config.loader import load_config
 from lexlcm.experiment.protocol import read_events
+from processes import alive
 from short_runs import short_run_yaml
 
 TINY = short_run_yaml()
@@ -64,15 +65,6 @@ def test_short_experiment_writes_every_output(tmp_path):
     assert (out / "learner" / "checkpoint" / "state.json").exists()
 
 
-def _alive(pid: int) -> bool:
-    """True while ``pid`` runs (a zombie, dead but not yet reaped, counts as ended)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
-
-
 @pytest.mark.udpm
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="prctl(PR_SET_PDEATHSIG)")
 def test_the_children_of_a_killed_run_die_with_it(tmp_path):
@@ -97,13 +89,13 @@ def test_the_children_of_a_killed_run_die_with_it(tmp_path):
         proc.kill()
         proc.wait(10)
         deadline = time.monotonic() + 20
-        while any(_alive(c) for c in children) and time.monotonic() < deadline:
+        while any(alive(c) for c in children) and time.monotonic() < deadline:
             time.sleep(0.1)
-        survivors = [c for c in children if _alive(c)]
+        survivors = [c for c in children if alive(c)]
         assert not survivors, f"{len(survivors)} children outlived the killed run"
     finally:
         for c in children:
-            if _alive(c):
+            if alive(c):
                 os.kill(c, signal.SIGKILL)
         if proc.poll() is None:
             proc.kill()

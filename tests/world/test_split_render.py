@@ -115,6 +115,8 @@ def test_the_render_worker_ends_when_its_world_is_killed(start):
     import sys
     import time
 
+    from processes import alive
+
     if len(os.sched_getaffinity(0)) < 2:
         pytest.fail("this test needs two CPUs (the world splits frames only with two)")
     # a second thread makes the world spawn its worker instead of forking it
@@ -130,17 +132,8 @@ def test_the_render_worker_ends_when_its_world_is_killed(start):
         os.kill(world.pid, signal.SIGKILL)
         world.wait(10)
         deadline = time.monotonic() + 10
-        while time.monotonic() < deadline and _alive(worker):
+        while time.monotonic() < deadline and alive(worker):
             time.sleep(0.05)
-        assert not _alive(worker)
+        assert not alive(worker)
     finally:
         world.kill()
-
-
-def _alive(pid: int) -> bool:
-    """A process that runs (not gone, not a zombie awaiting its reaper)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
