@@ -272,11 +272,11 @@ def test_a_cluster_address_where_nothing_answers_is_one_line(tmp_path, capsys,
 def test_the_evaluation_preset_is_the_protocols_grid():
     runs = plan(["default"], [], PRESETS["evaluation"])
     grid = [(r.objects.name, r.seed) for r in runs]
-    expected = [("shipped", s) for s in range(7000, 7020)] + [
-        (f"generated{g}", s) for g in range(7000, 7005) for s in range(7000, 7004)]
+    expected = [("shipped", s) for s in range(8000, 8020)] + [
+        (f"generated{g}", s) for g in range(8000, 8005) for s in range(8000, 8004)]
     assert grid == expected  # 20 + 5 x 4 = 40 runs
-    assert runs[-1].rel == "default/generated7004/seed7003"
-    assert {r.config.data["seed"] for r in runs} == set(range(7000, 7020))
+    assert runs[-1].rel == "default/generated8004/seed8003"
+    assert {r.config.data["seed"] for r in runs} == set(range(8000, 8020))
     assert all(r.config.data["lcm"]["prefix"] == "" for r in runs)  # run_once picks one each
     development = plan(["default"], [], PRESETS["development"])
     assert len(development) == 50 + 10 * 4

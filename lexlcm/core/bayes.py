@@ -6,7 +6,9 @@ go to the module whose counts predict what their kicks did best, under a Chinese
 restaurant process prior times the behaviour categoriser's response; a look waits
 until its odds reach ``decision_log_odds``, every look is re-assigned after every trial
 (revisions, merges), and a look whose odds are below that acts by the plan of largest
-expected information gain. ``docs/behavior_learning.md`` has the rule and a worked example.
+expected information gain. A trial acts at random while its draw, made at its start,
+falls on "a behaviour not learnt yet" (posterior sampling). ``docs/behavior_learning.md``
+has the rule and a worked example.
 """
 
 from __future__ import annotations
@@ -279,17 +281,18 @@ class BayesianModules(BehaviorLearner):
         self._look = min([0, *self._looks]) - 1 if look is None else int(look)
         self._prior_now = prior
         self.in_trial = True
+        self._draw = float(self.rng.random())
         self._regate()
 
     def select_action(self, state: int) -> int:
-        """While the look's best option leads the next by ``decision_log_odds``, its greedy
-        action (eq. 5; random for a behaviour not learnt yet); else the identification
-        plan's (:meth:`identification_values`)."""
+        """Random while the trial's draw falls on a behaviour not learnt yet; else, while
+        the look's best option leads the next by ``decision_log_odds``, its greedy action
+        (eq. 5; random for a behaviour not learnt yet); else the identification plan's."""
         self._require_trial("select_action")
         check_state(state, self.n_states)
+        if self._explore or (self._settled and self._acting is None):
+            return int(self.rng.integers(self.n_actions))
         if self._settled:
-            if self._acting is None:
-                return int(self.rng.integers(self.n_actions))
             row = self.modules[self._acting].q[state]
         else:
             row = self.identification_values(self._candidates, self._weights,
@@ -370,15 +373,13 @@ class BayesianModules(BehaviorLearner):
 
     def _clear_trial(self) -> None:
         self._states, self._actions, self._rewards, self._next_states = [], [], [], []
-        self._look = -1
-        self._prior_now = np.zeros(self.n_modules)
+        self._look, self._prior_now = -1, np.zeros(self.n_modules)
         self._acting: int | None = None
-        self._settled = False
+        self._settled, self._draw, self._explore = False, 1.0, False
         self._candidates: list[int] = []
         self._new = self._zeros()
         self._seen = self._new.next
-        self._weights = np.zeros(0)
-        self._probabilities = np.zeros(0)
+        self._weights, self._probabilities = np.zeros(0), np.zeros(0)
 
     def _running(self) -> tuple[np.ndarray, ...]:
         s2 = np.asarray(self._next_states, dtype=np.int64)
@@ -437,10 +438,11 @@ class BayesianModules(BehaviorLearner):
                 + float(_log_dm(axis_round[0] + kappa / 2, axis_round[1])))
 
     def _regate(self) -> None:
-        """From the running trial's posterior: whether the look's best option leads the
-        next by ``decision_log_odds`` (then the look acts with it), the module to act with
-        otherwise, and the options' weights for the identification plan (a behaviour not
-        learnt yet among them, predicting from the look's own trials)."""
+        """From the running trial's posterior: whether the trial's draw (uniform, made at
+        its start) is below the probability of a behaviour not learnt yet (then it acts at
+        random), whether the best option leads the next by ``decision_log_odds`` (then the
+        look acts with it), else the module to act with, and the identification plan's
+        weights (a behaviour not learnt yet predicting from the look's own trials)."""
         extra = self._counts_of(*self._running()) if self._states else None
         options, scores = self.posterior(self._look, extra)
         running = self._zeros() if extra is None else extra
@@ -449,6 +451,7 @@ class BayesianModules(BehaviorLearner):
         weights = np.exp(scores - scores.max())
         self._weights = weights / weights.sum()
         self._probabilities = self._spread(options, scores)
+        self._explore = NEW in options and self._draw < float(self._weights[options.index(NEW)])
         order = np.argsort(-scores, kind="stable")
         best = options[int(order[0])]
         self._settled = len(scores) == 1 or (
@@ -542,14 +545,10 @@ class BayesianModules(BehaviorLearner):
         :data:`NEW` (a behaviour not learnt yet, predicting from the counts ``new``).
 
         A kick's immediate value is the expected information gain about the candidate
-        (posterior ``weights``) from its outcome (lost or not, the reward's bin): the
-        mixture's entropy less the candidates' mean entropy; a move's is 0. ``Q_id = gain
-        + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, P the mixture's eq. (2) after a
-        kick and what the moves of every trial, the running one too, did after a move (a move
-        turns the view, whatever the object), the terminal worth 0; ``d`` is gamma after a kick and
-        :data:`MOVE_DECAY` after a move: a gain is bounded, so with gamma after every
-        step a kick in a pose that tells little would beat one two moves away that tells
-        much."""
+        (posterior ``weights``) from its outcome (lost or not, the reward's bin), a move's
+        0: ``Q_id = gain + d[a] sum_s' P(s'|s, a) max_a' Q_id(s', a')``, P the mixture's
+        eq. (2) after a kick and what every trial's moves did after a move, the terminal 0,
+        ``d`` gamma after a kick and :data:`MOVE_DECAY` after a move."""
         counts = [(self._zeros() if new is None else new) if m == NEW
                   else _Counts.of(self.modules[m]) for m in candidates]
         w = np.asarray(weights, dtype=np.float64)
@@ -596,7 +595,7 @@ class BayesianModules(BehaviorLearner):
             "looks": looks, "look_priors": [self._look_prior[g] for g in looks],
             "look_modules": [self._module_of.get(g, -1) for g in looks],
             "in_trial": self.in_trial, "running_look": self._look,
-            "running_prior": self._prior_now,
+            "running_prior": self._prior_now, "running_draw": self._draw,
             "running": [list(v) for v in (self._states, self._actions, self._rewards,
                                           self._next_states)],
             "rng_state": self.rng.bit_generator.state,
@@ -628,6 +627,7 @@ class BayesianModules(BehaviorLearner):
         self.in_trial = bool(d["in_trial"])
         self._look = int(d["running_look"])
         self._prior_now = np.asarray(d["running_prior"], dtype=np.float64)
+        self._draw = float(d["running_draw"])
         self._load_running(d["running"])
         self.rng.bit_generator.state = d["rng_state"]
         if self.in_trial:

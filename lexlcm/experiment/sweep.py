@@ -138,9 +138,9 @@ class Block:
 PRESETS: dict[str, tuple[Block, ...]] = {
     "development": (Block((SHIPPED,), tuple(range(50))),
                     Block(tuple(generated(s) for s in range(10)), tuple(range(4)))),
-    "evaluation": (Block((SHIPPED,), tuple(range(7000, 7020))),
-                   Block(tuple(generated(s) for s in range(7000, 7005)),
-                         tuple(range(7000, 7004)))),
+    "evaluation": (Block((SHIPPED,), tuple(range(8000, 8020))),
+                   Block(tuple(generated(s) for s in range(8000, 8005)),
+                         tuple(range(8000, 8004)))),
 }
 
 

@@ -425,6 +425,38 @@ def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
     assert learner.select_action(1) == KICK
 
 
+def test_a_trial_whose_draw_falls_on_a_behaviour_not_learnt_yet_acts_at_random():
+    """Posterior sampling: the look of the test above has posterior probability w of a
+    behaviour not learnt yet; a trial whose draw (made at its start) is below w acts at
+    random, as that behaviour would, and one whose draw is above w by the plan (circle
+    in 0). The draw is kept for the whole trial, and a roll that makes the behaviour
+    not learnt yet likelier can only turn a trial to random actions, never back."""
+    def learner():
+        lr = BayesianModules(n_states=2, n_actions=2, seed=0, reward_bins=[1.0])
+        for look, far in ((0, ROLL), (1, SLIDE)):
+            for _ in range(4):
+                lr.begin_trial((), look)
+                lr.observe(0, KICK, SLIDE, 0, False)
+                lr.observe(0, 1, 0.0, 1, False)
+                lr.observe(1, KICK, far, -1 if far == ROLL else 1, far == ROLL)
+                lr.end_trial(look)
+        lr.begin_trial((), 5)
+        return lr
+
+    probe = learner()
+    w = float(probe._weights[probe._candidates.index(NEW)])
+    assert w == pytest.approx(1 / 3)  # no evidence yet: the CRP, one look each and alpha 1
+    planned, random_ = learner(), learner()
+    planned._draw, random_._draw = w + 0.01, w - 0.01
+    planned._regate(), random_._regate()
+    assert {planned.select_action(0) for _ in range(40)} == {1}
+    assert {random_.select_action(0) for _ in range(40)} == {KICK, 1}
+    planned.observe(0, 1, 0.0, 1, False)
+    planned.observe(1, KICK, ROLL, 1, False)  # rolled far and kept: neither module's
+    assert planned._weights[planned._candidates.index(NEW)] > w + 0.01
+    assert {planned.select_action(0) for _ in range(40)} == {KICK, 1}
+
+
 def test_the_identification_plan_circles_to_the_pose_that_tells_most():
     """States 0 -> 1 -> 2 by circling (action 1, a move). Module A rolled the object
     once in four kicks in state 0 and always in state 2; module B always slid it. A
