@@ -414,8 +414,14 @@ def kill_world(workdir: Path, at_action: int = 3) -> Report:
     return report
 
 
+def mid_trial(msg, after_trial: int) -> bool:
+    """A step that leaves its trial running, of a trial after ``after_trial`` (whose end
+    wrote a checkpoint)."""
+    return int(msg.trial_id) > after_trial and not msg.trial_done
+
+
 @scenario
-def kill_learner_resume(workdir: Path, at_step: int = 3) -> Report:
+def kill_learner_resume(workdir: Path, after_trial: int = 0) -> Report:
     """SIGKILL the learner mid-trial; the run stops; ``lexlcm run --resume`` finishes it."""
     report = Report("kill_learner_resume",
                     "kill -9 the learner in the middle of a trial, then lexlcm run --resume")
@@ -425,7 +431,7 @@ def kill_learner_resume(workdir: Path, at_step: int = 3) -> Report:
     killed: list[int] = []
 
     def on_step(msg) -> None:
-        if watcher.steps == at_step and not killed:
+        if mid_trial(msg, after_trial) and not killed:
             killed.append(int(msg.trial_id))
             kill(watcher.pid("learner"))
 
@@ -452,7 +458,7 @@ def kill_learner_resume(workdir: Path, at_step: int = 3) -> Report:
 
 
 @scenario
-def kill_learner_restart(workdir: Path, at_label: int = 2, at_trial_step: int = 3) -> Report:
+def kill_learner_restart(workdir: Path, at_label: int = 2, after_trial: int = 0) -> Report:
     """SIGKILL the learner twice (mid-trial, then during labels); ``--restart-dead``."""
     report = Report("kill_learner_restart",
                     "kill -9 the learner mid-trial and again while it is taught labels "
@@ -463,7 +469,7 @@ def kill_learner_restart(workdir: Path, at_label: int = 2, at_trial_step: int = 
     killed: list[str] = []
 
     def on_step(msg) -> None:
-        if watcher.steps == at_trial_step and not killed:
+        if mid_trial(msg, after_trial) and not killed:
             killed.append(f"trial {msg.trial_id}")
             kill(watcher.pid("learner"))
 
