@@ -426,11 +426,13 @@ def test_an_undecided_look_takes_the_action_that_tells_the_modules_apart():
 
 
 def test_a_trial_whose_draw_falls_on_a_behaviour_not_learnt_yet_acts_at_random():
-    """Posterior sampling: the look of the test above has posterior probability w of a
-    behaviour not learnt yet; a trial whose draw (made at its start) is below w acts at
-    random, as that behaviour would, and one whose draw is above w by the plan (circle
-    in 0). The draw is kept for the whole trial, and a roll that makes the behaviour
-    not learnt yet likelier can only turn a trial to random actions, never back."""
+    """Posterior sampling. Module A rolls the object out of view in state 1, module B
+    slides it there; circling (action 1) leads from 0 to 1. A new look without evidence
+    is a behaviour not learnt yet with probability w = 1/3 (the CRP: one look each,
+    alpha 1). A trial whose draw (made at its start) is below w acts at random, as that
+    behaviour would; one whose draw is above w by the plan (circle in 0, to kick in 1).
+    The draw is kept for the trial and compared with the posterior after every step: an
+    outcome that neither module predicts turns the planned trial to random actions."""
     def learner():
         lr = BayesianModules(n_states=2, n_actions=2, seed=0, reward_bins=[1.0])
         for look, far in ((0, ROLL), (1, SLIDE)):
@@ -445,7 +447,7 @@ def test_a_trial_whose_draw_falls_on_a_behaviour_not_learnt_yet_acts_at_random()
 
     probe = learner()
     w = float(probe._weights[probe._candidates.index(NEW)])
-    assert w == pytest.approx(1 / 3)  # no evidence yet: the CRP, one look each and alpha 1
+    assert w == pytest.approx(1 / 3)
     planned, random_ = learner(), learner()
     planned._draw, random_._draw = w + 0.01, w - 0.01
     planned._regate(), random_._regate()
